@@ -1,0 +1,23 @@
+"""Per-dataset configs: `configs/<name>.py` defines `get_config() -> dpiu_jax.config.Config`."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from dpiu_jax.config import Config
+
+CONFIG_DIR = Path(__file__).resolve().parent
+
+
+def load(name_or_path: str) -> Config:
+    """A config by dataset name (`sdd`) or by file path (`configs/sdd.py`)."""
+    p = Path(name_or_path)
+    if p.suffix != ".py":
+        p = CONFIG_DIR / f"{name_or_path}.py"
+    if not p.is_file():
+        names = sorted(q.stem for q in CONFIG_DIR.glob("*.py") if not q.stem.startswith("_"))
+        raise FileNotFoundError(f"no config {name_or_path!r}; available: {', '.join(names)}")
+    spec = importlib.util.spec_from_file_location(f"dpiu_config_{p.stem}", p)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.get_config()

@@ -1,0 +1,27 @@
+"""Shared ETH-UCY settings (meters). Paper §IV-B: θ = 0.02, L = 320/400/480; MemoNet's ETH
+speed-scale and rotation handling per scene (method-notes §1.2)."""
+from dpiu_jax.config import (Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig,
+                             ScaleConfig, TrainConfig)
+
+SCENE = {
+    "eth": dict(rotate=True, scale=ScaleConfig("divide", 1.3, 1.2)),
+    "hotel": dict(rotate=True, scale=ScaleConfig("minus", 1.46, 0.2)),
+    "univ": dict(rotate=True, scale=ScaleConfig("constant", 0.0, 0.8)),
+    "zara1": dict(rotate=False, scale=ScaleConfig("divide", 1.5, 1.2)),
+    "zara2": dict(rotate=False, scale=ScaleConfig("divide", 1.5, 1.2)),
+}
+
+
+def eth_ucy_config(scene: str) -> Config:
+    return Config(
+        name=scene,
+        data=DataConfig(dataset=scene, t_obs=8, t_pred=12, max_neighbors=8, augment_rotate=False,
+                        **SCENE[scene]),
+        model=ModelConfig(),
+        memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=8192),
+        intent=IntentConfig(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
+                            kde_bandwidth=0.3, literal_bandwidth=0.05),
+        train=TrainConfig(seed=1, batch_size=256, ae_epochs=8, addr_warm_epochs=1, addr_epochs=2,
+                          gan_epochs=4, addr_label_thresh=1.0, dest_noise=0.05,
+                          ckpt_every_steps=200),
+    )

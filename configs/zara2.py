@@ -1,0 +1,6 @@
+"""ETH-UCY leave-one-out split 'zara2' (meters)."""
+from configs._eth_ucy import eth_ucy_config
+
+
+def get_config():
+    return eth_ucy_config("zara2")

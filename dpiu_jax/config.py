@@ -1,0 +1,227 @@
+"""Frozen, hashable configuration dataclasses.
+
+Every knob of the method lives here; `configs/<dataset>.py` files build a `Config` with
+`get_config()`. Configs are frozen (hashable), so they can be passed to `jax.jit` as static
+arguments. `to_dict` / `from_dict` give the JSON form written into every checkpoint.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+
+@dataclasses.dataclass(frozen=True)
+class ScaleConfig:
+    """ETH-style speed-scale handling (method-notes §1.2).
+
+    Attributes:
+      kind: 'none' | 'divide' | 'minus' | 'constant'.
+      threshold: scales below this stay 1 ('divide' / 'minus').
+      value: the divisor ('divide'), the subtrahend ('minus') or the constant ('constant').
+    """
+    kind: str = "none"
+    threshold: float = 0.0
+    value: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    """What a sample is and how it is normalised.
+
+    Attributes:
+      dataset: one of eth, hotel, univ, zara1, zara2, sdd, apolloscape, synthetic.
+      t_obs, t_pred: observed / predicted steps (8/12; ApolloScape 6/6).
+      max_neighbors: N, neighbours kept per target (nearest at the last observed step); padded.
+      rotate: rotate each sample so its first observed point lies on +x (method-notes §1.2).
+      scale: the speed-scale rule.
+      augment_reverse: add time-reversed copies of the training samples (MemoNet SDD).
+      augment_rotate: random rotation of training batches.
+      sdd_dist_thresh: PECNet/MemoNet grouping distance in pixels.
+      val_fraction: SDD only: part of the train scenes held out for validation.
+      synthetic_*: size of the built-in synthetic dataset.
+    """
+    dataset: str = "synthetic"
+    t_obs: int = 8
+    t_pred: int = 12
+    max_neighbors: int = 8
+    rotate: bool = False
+    scale: ScaleConfig = ScaleConfig()
+    augment_reverse: bool = False
+    augment_rotate: bool = False
+    sdd_dist_thresh: float = 100.0
+    val_fraction: float = 0.1
+    synthetic_scenes: int = 120
+    synthetic_agents: int = 6
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """Network sizes (method-notes §2, A1-A3, A11).
+
+    Attributes:
+      windows: past window lengths per scale (full, quar, half); each ends at the last observed point.
+      feat_dim: width of the trajectory / social / intention features (MemoNet: 64).
+      conv_channels: Conv1d channels before each GRU (MemoNet: 16).
+      mlp_hidden: hidden sizes of the intent decoders (MemoNet: 1024, 512, 1024).
+      social_rounds: message-passing rounds after the initial edge (eq. 5-6).
+      addresser_hidden: hidden sizes of the two addresser MLPs (eq. 10).
+      noise_dim, gen_hidden, dest_embed, disc_hidden: the cGAN (eq. 22-26).
+      two_stage: the residual second decoding stage of MemoNet's intent decoder.
+    """
+    windows: tuple[int, ...] = (8, 6, 4)
+    feat_dim: int = 32
+    conv_channels: int = 16
+    mlp_hidden: tuple[int, ...] = (128, 128)
+    social_rounds: int = 1
+    addresser_hidden: tuple[int, ...] = (128, 128)
+    noise_dim: int = 8
+    gen_hidden: int = 64
+    dest_embed: int = 16
+    disc_hidden: int = 64
+    two_stage: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class MemoryConfig:
+    """Memory bank construction (eq. 9, method-notes A5).
+
+    Attributes:
+      theta_his, theta_des: redundancy thresholds on start / destination (data units).
+      capacity: fixed bank size per scale; after filtering, a deterministic even subsample
+        keeps at most this many items (keeps shipped checkpoints small).
+      store_dtype: dtype of the banks inside checkpoints.
+    """
+    theta_his: float = 1.0
+    theta_des: float = 1.0
+    capacity: int = 8192
+    store_dtype: str = "float16"
+
+
+@dataclasses.dataclass(frozen=True)
+class IntentConfig:
+    """The eq. 10-21 chain (method-notes A4-A10). Defaults are the recommended readings.
+
+    Attributes:
+      num_retrieved: L^r, coarse intentions per scale (SDD 120/180/240).
+      prefilter: raw-cosine candidates per scale before the addresser re-ranks (A4).
+      keep_frac: coarse-intention dropout, keep the top floor(keep_frac * L^r) by score (A6).
+      omega: per-scale weights ω^r (0.8, 0.7, 0.6).
+      omega_in_merge: apply ω^r to the scores in the merge (eq. 12, A7).
+      omega_in_prior: apply ω^r to the cluster masses of the prior (eq. 18).
+      beta: soft-argmax temperature (eq. 14).
+      soft_argmax_mode: 'spatial' (recommended) or 'literal' (softmax of the probabilities, A8).
+      num_intentions: K_e, intentions before the final top-K_p.
+      num_clusters: K_c^r per scale for the prior (eq. 17).
+      kmeans_iters: fixed Lloyd iterations.
+      prior_mode: 'spatial' (recommended, A9) or 'literal' (1-D KDE over cluster scores, eq. 19).
+      kde_bandwidth: h of the spatial prior in data units (normalised coordinates).
+      literal_bandwidth: h of the literal 1-D score KDE.
+      zeta, eta: tempering exponents of p_int and p_pri (A10); temper=False means eq. 21 literally.
+      use_multiscale, use_inclination, use_dropout, use_prior: ablation switches (Table VI).
+      merge_eps: coarse intentions closer than this are merged in eq. 12 (0 = exact duplicates only).
+    """
+    num_retrieved: tuple[int, ...] = (120, 180, 240)
+    prefilter: tuple[int, ...] = (200, 225, 300)
+    keep_frac: float = 0.8
+    omega: tuple[float, ...] = (0.8, 0.7, 0.6)
+    omega_in_merge: bool = True
+    omega_in_prior: bool = True
+    beta: float = 1.0
+    soft_argmax_mode: str = "spatial"
+    num_intentions: int = 20
+    num_clusters: tuple[int, ...] = (20, 25, 30)
+    kmeans_iters: int = 10
+    prior_mode: str = "spatial"
+    kde_bandwidth: float = 15.0
+    literal_bandwidth: float = 0.05
+    zeta: float = 0.8
+    eta: float = 0.75
+    temper: bool = True
+    use_multiscale: bool = True
+    use_inclination: bool = True
+    use_dropout: bool = True
+    use_prior: bool = True
+    merge_eps: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation of the four stages (method-notes §3).
+
+    Attributes:
+      seed: root seed; every stream is derived from it.
+      batch_size: agents per step.
+      ae_epochs, addr_warm_epochs, addr_epochs, gan_epochs: epochs per stage.
+      ae_lr, addr_warm_lr, addr_lr, gen_lr, disc_lr: Adam learning rates.
+      clip: global gradient-norm clip.
+      addr_label_thresh: distance of the addresser pseudo-label (SDD 80 px, ETH 1 m).
+      dest_noise: std of the noise added to the GT endpoint that conditions the generator.
+      adv_weight: weight of the adversarial term in the generator loss.
+      eval_every: validate every this many epochs.
+      ckpt_every_steps: save a resumable checkpoint every this many steps.
+      eval_seed: the fixed evaluation key.
+    """
+    seed: int = 0
+    batch_size: int = 256
+    ae_epochs: int = 20
+    addr_warm_epochs: int = 2
+    addr_epochs: int = 4
+    gan_epochs: int = 20
+    ae_lr: float = 1e-3
+    addr_warm_lr: float = 1e-3
+    addr_lr: float = 1e-4
+    gen_lr: float = 1e-3
+    disc_lr: float = 1e-3
+    clip: float = 1.0
+    addr_label_thresh: float = 80.0
+    dest_noise: float = 5.0
+    adv_weight: float = 0.05
+    eval_every: int = 1
+    ckpt_every_steps: int = 200
+    eval_seed: int = 1234
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    name: str = "synthetic"
+    data: DataConfig = DataConfig()
+    model: ModelConfig = ModelConfig()
+    memory: MemoryConfig = MemoryConfig()
+    intent: IntentConfig = IntentConfig()
+    train: TrainConfig = TrainConfig()
+
+
+def to_dict(cfg: Any) -> dict:
+    """Nested plain-JSON dict of a config dataclass."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def from_dict(d: dict, cls: type = Config) -> Any:
+    """Inverse of `to_dict` (lists become tuples)."""
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in d:
+            continue
+        v = d[f.name]
+        if dataclasses.is_dataclass(f.default):
+            v = from_dict(v, type(f.default))
+        elif isinstance(v, list):
+            v = tuple(v)
+        kwargs[f.name] = v
+    return cls(**kwargs)
+
+
+def replace(cfg: Any, **updates: Any) -> Any:
+    """`dataclasses.replace` with dotted keys: replace(cfg, **{'train.seed': 3})."""
+    nested: dict[str, dict] = {}
+    flat = {}
+    for k, v in updates.items():
+        head, _, rest = k.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = v
+        else:
+            flat[k] = v
+    for head, sub in nested.items():
+        flat[head] = replace(getattr(cfg, head), **sub)
+    return dataclasses.replace(cfg, **flat)

@@ -1,0 +1,219 @@
+"""Goal-intention chain of DPIU, eq. 12-21 (method-notes A6-A10 and §7.3).
+
+The coarse intentions (eq. 10-11: decode the top-L_r retrieved memory items) are produced
+by the model; this module turns them into K_p final intentions with probabilities:
+
+  dropout (A6) -> multiscale merge F_sum (eq. 12, A7) -> inclination softmax (eq. 13)
+  -> soft-argmax point (eq. 14, A8) + p-weighted k-means to K_e - 1 clusters (eq. 15-16)
+  -> per-scale k-means prior + KDE (eq. 17-20, A9) -> product / tempered product (eq. 21,
+  A10) -> top-K_p, renormalised.
+
+Every step is pure `jax.numpy` with static shapes; the single-agent function is vmapped
+over the batch. The `IntentConfig` is a static (hashable) argument.
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+
+from dpiu_jax.config import IntentConfig
+from dpiu_jax.kde import gaussian_kde, log_gaussian_kde, masked_softmax, soft_argmax
+from dpiu_jax.kmeans import kmeans, kmeans_init
+from dpiu_jax.memory import filter_redundant, retrieve
+
+__all__ = [
+    "kmeans", "gaussian_kde", "soft_argmax", "filter_redundant", "retrieve",
+    "predict_intentions", "kmeans_init", "log_gaussian_kde", "masked_softmax",
+    "merge_coarse", "num_kept",
+]
+
+
+def _safe_log(p: jax.Array) -> jax.Array:
+    pos = p > 0
+    return jnp.where(pos, jnp.log(jnp.where(pos, p, 1.0)), -jnp.inf)
+
+
+def num_kept(num_retrieved: int, cfg: IntentConfig) -> int:
+    """Coarse intentions kept per scale by the dropout of A6: floor(keep_frac * L_r) (at
+    least 1) when `cfg.use_dropout`, else L_r."""
+    if not cfg.use_dropout:
+        return num_retrieved
+    return max(1, min(num_retrieved, int(math.floor(cfg.keep_frac * num_retrieved + 1e-9))))
+
+
+def _dropout(y: jax.Array, s: jax.Array, cfg: IntentConfig):
+    """A6 for one scale: keep the top-n by score. [L, 2], [L] -> [n, 2], [n], valid [n]."""
+    n = num_kept(s.shape[0], cfg)
+    valid_all = jnp.isfinite(s)
+    top_s, idx = jax.lax.top_k(jnp.where(valid_all, s, -jnp.inf), n)
+    return y[idx], jnp.where(jnp.isfinite(top_s), top_s, 0.0), jnp.isfinite(top_s)
+
+
+def merge_coarse(y: jax.Array, s: jax.Array, valid: jax.Array, eps: float):
+    """F_sum of eq. 12 (A7) on concatenated items: coincident items are merged into their
+    first (lowest-index) occurrence, whose score becomes the sum of the group's scores; the
+    other members are masked.
+
+    With ``eps == 0`` "coincident" means identical coordinates (an equivalence relation,
+    so the result is independent of the item order up to which copy represents a group).
+    With ``eps > 0`` the representatives are chosen greedily in order (an item is a
+    representative iff no earlier representative lies within eps) and every other item is
+    merged into its first representative within eps.
+
+    Args:
+      y: [N, 2]; s: [N]; valid: [N] bool; eps: static float >= 0.
+
+    Returns:
+      scores [N] (summed on representatives, 0 elsewhere), valid [N] bool (representatives).
+    """
+    n = y.shape[0]
+    d2 = jnp.sum((y[:, None, :] - y[None, :, :]) ** 2, axis=-1)
+    near = (d2 <= eps * eps) & valid[:, None] & valid[None, :]            # [N, N]
+    order = jnp.arange(n)
+    if eps == 0.0:
+        rep_of = jnp.argmax(near, axis=1)          # first valid item with equal coordinates
+        is_rep = valid & (rep_of == order)
+    else:
+        def body(i, is_rep):
+            red = jnp.any(near[i] & is_rep & (order < i))
+            return is_rep.at[i].set(valid[i] & ~red)
+        is_rep = jax.lax.fori_loop(0, n, body, jnp.zeros((n,), bool))
+        rep_of = jnp.argmax(near & is_rep[None, :], axis=1)
+    contrib = jnp.where(valid, s, 0.0)
+    summed = jnp.zeros((n,), s.dtype).at[rep_of].add(contrib)
+    return jnp.where(is_rep, summed, 0.0), is_rep
+
+
+def _literal_prior(y_int: jax.Array, centers: jax.Array, scores: jax.Array,
+                   h: float) -> jax.Array:
+    """Eq. 19-20 as written, for one scale: a 1-D Gaussian KDE over the non-empty cluster
+    scores, ``p_j = 1/(N h) sum_l K((s_j - s_l)/h)`` (N = number of non-empty clusters),
+    and every intention takes the value of its nearest non-empty cluster. -> [K_e]."""
+    ok = scores > 0
+    n = jnp.maximum(jnp.sum(ok), 1)
+    z = (scores[:, None] - scores[None, :]) / h
+    kern = jnp.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)
+    p_cluster = jnp.sum(jnp.where(ok[None, :], kern, 0.0), axis=1) / (n * h)
+    d2 = jnp.sum((y_int[:, None, :] - centers[None, :, :]) ** 2, axis=-1)
+    nearest = jnp.argmin(jnp.where(ok[None, :], d2, jnp.inf), axis=1)
+    return p_cluster[nearest]
+
+
+def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
+    """Single agent. coarse: tuple of [L_r, 2]; scores: tuple of [L_r] -> ([K_p, 2], [K_p])."""
+    n_scales = len(coarse) if cfg.use_multiscale else 1
+    k_e = cfg.num_intentions
+    keys = jax.random.split(key, 1 + n_scales)
+
+    # A6 dropout + eq. 12 concat (scores x omega^r if omega_in_merge).
+    ys, ss, vs, seg = [], [], [], []
+    for r in range(n_scales):
+        y, s, v = _dropout(coarse[r], scores[r], cfg)
+        if cfg.omega_in_merge:
+            s = s * cfg.omega[r]
+        ys.append(y), ss.append(s), vs.append(v), seg.append(y.shape[0])
+    y_all, s_all, v_all = jnp.concatenate(ys), jnp.concatenate(ss), jnp.concatenate(vs)
+    if not cfg.use_inclination:          # uniform inclination: scores play no part
+        s_all = jnp.zeros_like(s_all)
+
+    # Eq. 12 merge of coincident items, eq. 13 softmax over the representatives.
+    s_m, v_m = merge_coarse(y_all, s_all, v_all, float(cfg.merge_eps))
+    if cfg.use_inclination:
+        p = masked_softmax(s_m, v_m)
+    else:                                # uniform over the distinct (merged) items
+        p = v_m / jnp.sum(v_m)
+
+    # Eq. 14 soft-argmax point and its probability (A8).
+    if cfg.soft_argmax_mode == "spatial":
+        w = masked_softmax(cfg.beta * s_m, v_m) if cfg.use_inclination else p
+    elif cfg.soft_argmax_mode == "literal":
+        w = masked_softmax(cfg.beta * p, v_m)
+    else:
+        raise ValueError(f"unknown soft_argmax_mode {cfg.soft_argmax_mode!r}")
+    y_max = w @ y_all
+    p_max = jnp.sum(w * p)
+
+    # Eq. 15-16: p-weighted k-means to K_e - 1 clusters, masses = summed inclinations.
+    centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters)
+    y_int = jnp.concatenate([y_max[None], centers], axis=0)                # [K_e, 2]
+    log_p_int = _safe_log(jnp.concatenate([p_max[None], mass]))
+
+    if cfg.use_prior:
+        # Per-item inclination for the per-scale clustering: softmax over the concatenated
+        # (pre-merge) items, so coincident items of different scales each keep their share.
+        if cfg.use_inclination:
+            p_item = masked_softmax(s_all, v_all)
+        else:
+            p_item = v_all / jnp.sum(v_all)
+        c_list, m_list, log_pri = [], [], jnp.zeros((k_e,), y_all.dtype)
+        off = 0
+        for r in range(n_scales):
+            sl = slice(off, off + seg[r])
+            off += seg[r]
+            c_r, _, m_r = kmeans(y_all[sl], p_item[sl], keys[1 + r], cfg.num_clusters[r],
+                                 cfg.kmeans_iters)                          # eq. 17
+            if cfg.omega_in_prior:
+                m_r = m_r * cfg.omega[r]                                     # eq. 18
+            c_list.append(c_r), m_list.append(m_r)
+        if cfg.prior_mode == "spatial":                                      # A9
+            log_pri = log_gaussian_kde(y_int, jnp.concatenate(c_list),
+                                       jnp.concatenate(m_list), cfg.kde_bandwidth)
+        elif cfg.prior_mode == "literal":                                    # eq. 19-20
+            pri = sum(_literal_prior(y_int, c, m, cfg.literal_bandwidth)
+                      for c, m in zip(c_list, m_list))
+            log_pri = _safe_log(pri)
+        else:
+            raise ValueError(f"unknown prior_mode {cfg.prior_mode!r}")
+        if cfg.temper:                                                       # A10
+            logit = cfg.zeta * log_p_int + cfg.eta * log_pri
+        else:                                                                # eq. 21
+            logit = log_p_int + log_pri
+    else:
+        logit = log_p_int
+
+    finite = jnp.isfinite(logit)
+    p_final = masked_softmax(logit, finite)
+    top_p, idx = jax.lax.top_k(p_final, num_out)
+    return y_int[idx], top_p / jnp.sum(top_p)
+
+
+@functools.partial(jax.jit, static_argnames=("cfg", "num_out"))
+def predict_intentions(coarse, scores, key: jax.Array, cfg: IntentConfig, num_out: int):
+    """Eq. 12-21 for a batch of agents.
+
+    Args:
+      coarse: tuple over scales r of [B, L_r, 2] coarse intentions (eq. 11), in the common
+        (shared rotation / scale) frame. Only the first scale is used when
+        ``cfg.use_multiscale`` is False.
+      scores: tuple of [B, L_r] addresser similarity scores (eq. 10; order irrelevant,
+        best-first expected). Non-finite scores (e.g. -inf from `retrieve` padding) mark
+        missing items; each agent needs at least one finite score in the used scales.
+      key: PRNG key; split per agent and per use (one k-means init each).
+      cfg: IntentConfig (static); uses keep_frac/use_dropout (A6), omega, omega_in_merge,
+        merge_eps (eq. 12), use_inclination (eq. 13), beta, soft_argmax_mode (eq. 14),
+        num_intentions = K_e and kmeans_iters (eq. 15-16), use_prior, num_clusters,
+        omega_in_prior, prior_mode, kde_bandwidth, literal_bandwidth (eq. 17-20), temper,
+        zeta, eta (eq. 21, A10).
+      num_out: K_p <= K_e, static.
+
+    Returns:
+      intentions: [B, K_p, 2]; probs: [B, K_p], summing to 1, sorted descending. The
+      probability of each intention is p_final of eq. 21 renormalised over the top K_p:
+      ``p_final ∝ p_int^zeta * p_pri^eta`` (temper) or ``p_int * p_pri``, or p_int when
+      ``use_prior`` is False. p_int = [p_max (eq. 14); cluster masses (eq. 16)].
+    """
+    coarse, scores = tuple(coarse), tuple(scores)
+    if len(coarse) != len(scores) or not coarse:
+        raise ValueError("coarse and scores must be equally long, non-empty tuples")
+    n_scales = len(coarse) if cfg.use_multiscale else 1
+    if len(cfg.omega) < n_scales or (cfg.use_prior and len(cfg.num_clusters) < n_scales):
+        raise ValueError("cfg.omega / cfg.num_clusters have fewer entries than scales")
+    if not 1 <= num_out <= cfg.num_intentions or cfg.num_intentions < 2:
+        raise ValueError("need 1 <= num_out <= num_intentions and num_intentions >= 2")
+    b = coarse[0].shape[0]
+    keys = jax.random.split(key, b)
+    fn = lambda c, s, k: _predict_one(c, s, k, cfg, num_out)
+    return jax.vmap(fn)(coarse, scores, keys)

@@ -1,0 +1,138 @@
+"""Weighted k-means for 2-D points (eq. 15-17, method-notes A8-A9).
+
+Everything is pure `jax.numpy` with static shapes: padding is expressed through zero
+weights, the number of clusters and of Lloyd iterations are static, and the PRNG key is
+explicit, so the functions jit once per shape and vmap over a leading batch axis.
+
+Conventions shared by `kmeans_init` and `kmeans`:
+  * weights must be >= 0; a point with weight 0 is *ignored* (it is never chosen as an
+    initial centre unless every weight is 0, and it contributes nothing to any centre or
+    mass). This is how padded entries are masked.
+  * if every weight is 0 the points are treated as uniformly weighted for the
+    initialisation only; the returned masses are then all 0.
+  * an empty cluster (no positive-weight point assigned) keeps its previous centre.
+"""
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+
+def _sq_dists(points: jax.Array, centers: jax.Array) -> jax.Array:
+    """[N, 2], [C, 2] -> [N, C] squared Euclidean distances (explicit differences)."""
+    diff = points[:, None, :] - centers[None, :, :]
+    return jnp.sum(diff * diff, axis=-1)
+
+
+def _sample_index(key: jax.Array, probs: jax.Array) -> jax.Array:
+    """Draw one index with probability proportional to `probs` ([N], >= 0, not all 0)."""
+    logits = jnp.where(probs > 0, jnp.log(jnp.where(probs > 0, probs, 1.0)), -jnp.inf)
+    return jax.random.categorical(key, logits)
+
+
+@functools.partial(jax.jit, static_argnames=("num_clusters",))
+def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
+                num_clusters: int) -> jax.Array:
+    """Weighted k-means++ initialisation.
+
+    The first centre is drawn with probability proportional to the weights, every further
+    centre with probability proportional to ``weight * D^2`` (D = distance to the nearest
+    centre chosen so far). If all ``weight * D^2`` vanish (fewer distinct positive-weight
+    points than clusters) the draw falls back to ``weight`` alone, so centres may repeat;
+    if all weights vanish it falls back to uniform.
+
+    Args:
+      points: [N, 2] float.
+      weights: [N] float, >= 0 (0 = padding, never chosen unless all are 0).
+      key: PRNG key; the result is a deterministic function of it.
+      num_clusters: C, static.
+
+    Returns:
+      centers: [C, 2], each one of the input points.
+    """
+    points = jax.lax.stop_gradient(jnp.asarray(points))
+    weights = jax.lax.stop_gradient(jnp.asarray(weights, points.dtype))
+    n = points.shape[0]
+    base = jnp.where(jnp.sum(weights) > 0, weights, jnp.ones((n,), points.dtype))
+    keys = jax.random.split(key, num_clusters)
+
+    first = _sample_index(keys[0], base)
+    centers = jnp.zeros((num_clusters, 2), points.dtype).at[0].set(points[first])
+    min_d2 = jnp.sum((points - points[first]) ** 2, axis=-1)
+
+    def body(c, carry):
+        centers, min_d2 = carry
+        prob = base * min_d2
+        prob = jnp.where(jnp.sum(prob) > 0, prob, base)
+        idx = _sample_index(keys[c], prob)
+        new = points[idx]
+        centers = centers.at[c].set(new)
+        min_d2 = jnp.minimum(min_d2, jnp.sum((points - new) ** 2, axis=-1))
+        return centers, min_d2
+
+    centers, _ = jax.lax.fori_loop(1, num_clusters, body, (centers, min_d2))
+    return centers
+
+
+@functools.partial(jax.jit, static_argnames=("num_iters",))
+def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
+          num_iters: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """`num_iters` weighted Lloyd iterations from given centres.
+
+    One iteration: assign every point to its nearest centre (ties -> lowest index), then
+    move each centre to the weighted mean of its positive-weight points; a cluster with
+    zero total weight keeps its previous centre. After the last iteration the points are
+    assigned once more so that `assignment` and `mass` match the returned centres.
+
+    Args:
+      points: [N, 2]; weights: [N] (>= 0); init_centers: [C, 2]; num_iters: static.
+
+    Returns:
+      centers [C, 2], assignment [N] int32, mass [C] (sum of weights per cluster).
+    """
+    points = jnp.asarray(points)
+    weights = jnp.asarray(weights, points.dtype)
+    num_clusters = init_centers.shape[0]
+
+    def assign(centers):
+        a = jnp.argmin(_sq_dists(points, centers), axis=1).astype(jnp.int32)
+        onehot = jax.nn.one_hot(a, num_clusters, dtype=points.dtype) * weights[:, None]
+        return a, onehot
+
+    def body(_, centers):
+        _, onehot = assign(centers)
+        mass = jnp.sum(onehot, axis=0)
+        sums = onehot.T @ points
+        safe = jnp.where(mass > 0, mass, 1.0)
+        return jnp.where(mass[:, None] > 0, sums / safe[:, None], centers)
+
+    centers = jax.lax.fori_loop(0, num_iters, body, jnp.asarray(init_centers, points.dtype))
+    assignment, onehot = assign(centers)
+    return centers, assignment, jnp.sum(onehot, axis=0)
+
+
+@functools.partial(jax.jit, static_argnames=("num_clusters", "num_iters"))
+def kmeans(points: jax.Array, weights: jax.Array, key: jax.Array, num_clusters: int,
+           num_iters: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Weighted k-means: k-means++ init (`kmeans_init`) + `num_iters` Lloyd steps (`lloyd`).
+
+    Used for eq. 15-16 (K_e - 1 clusters over the merged coarse intentions, weights = p)
+    and eq. 17 (K_c^r clusters per scale). Points with weight 0 are ignored (padding);
+    they still receive an `assignment` (their nearest centre) but add nothing to `mass`.
+    Empty clusters keep their previous centre and get mass 0.
+
+    Args:
+      points: [N, 2] float.
+      weights: [N] float >= 0.
+      key: PRNG key (only the initialisation is random).
+      num_clusters: C, static.
+      num_iters: Lloyd iterations, static.
+
+    Returns:
+      centers: [C, 2]; assignment: [N] int32; mass: [C] = sum of the weights per cluster
+      (eq. 16 when the weights are the inclinations p).
+    """
+    init = kmeans_init(points, weights, key, num_clusters)
+    return lloyd(points, weights, init, num_iters)

@@ -1,0 +1,97 @@
+"""Best-of-K displacement metrics (method-notes §4, A12) and the Table IV decline rates (§7.4).
+
+Shapes: pred [B, K, T, 2] (the K predictions of each agent, sorted by probability when a
+top-k is taken), gt [B, T, 2], mask [B] bool (True = real agent). All array functions are
+pure `jax.numpy`, written for one agent and vmapped over B, and jittable.
+
+Two protocols:
+  * ETH-UCY (MemoNet): `min_ade` and `min_fde`, each with its own argmin over K.
+  * SDD (PECNet / Y-Net / MemoNet): `ade_at_min_fde`, the ADE of the FDE-best prediction.
+"""
+from __future__ import annotations
+
+import functools
+from typing import Optional, Sequence
+
+import jax
+import jax.numpy as jnp
+
+
+def _disp_one(pred: jax.Array, gt: jax.Array) -> jax.Array:
+    return jnp.linalg.norm(pred - gt[None], axis=-1)                       # [K, T]
+
+
+@jax.jit
+def displacement(pred: jax.Array, gt: jax.Array) -> jax.Array:
+    """L2 error of every prediction at every step. [B, K, T, 2], [B, T, 2] -> [B, K, T]."""
+    return jax.vmap(_disp_one)(pred, gt)
+
+
+@jax.jit
+def min_ade(pred: jax.Array, gt: jax.Array) -> jax.Array:
+    """min over K of the mean-over-T displacement. -> [B]."""
+    return jnp.min(jnp.mean(displacement(pred, gt), axis=-1), axis=-1)
+
+
+@jax.jit
+def min_fde(pred: jax.Array, gt: jax.Array) -> jax.Array:
+    """min over K of the final-step displacement. -> [B]."""
+    return jnp.min(displacement(pred, gt)[..., -1], axis=-1)
+
+
+@jax.jit
+def ade_at_min_fde(pred: jax.Array, gt: jax.Array) -> jax.Array:
+    """ADE of the prediction with the smallest FDE (SDD convention; ties -> lowest k). -> [B]."""
+    d = displacement(pred, gt)
+    best = jnp.argmin(d[..., -1], axis=-1)                                  # [B]
+    ade = jnp.mean(d, axis=-1)                                              # [B, K]
+    return jnp.take_along_axis(ade, best[:, None], axis=1)[:, 0]
+
+
+@jax.jit
+def miss_rate(pred: jax.Array, gt: jax.Array, threshold: float | jax.Array) -> jax.Array:
+    """1.0 where min FDE > threshold, else 0.0. -> [B] float32."""
+    return (min_fde(pred, gt) > threshold).astype(jnp.float32)
+
+
+def masked_mean(values: jax.Array, mask: Optional[jax.Array] = None) -> jax.Array:
+    """Mean of [B] values over mask [B] (all when None); 0 when the mask is empty."""
+    if mask is None:
+        return jnp.mean(values)
+    m = mask.astype(values.dtype)
+    return jnp.sum(values * m) / jnp.maximum(jnp.sum(m), 1.0)
+
+
+@functools.partial(jax.jit, static_argnames=("ks",))
+def summarize(pred: jax.Array, gt: jax.Array, mask: Optional[jax.Array] = None,
+              ks: Sequence[int] = (20,)) -> dict:
+    """Masked means of minADE, minFDE and ADE-at-minFDE using the first k predictions.
+
+    Args:
+      pred: [B, K, T, 2], sorted by probability; gt: [B, T, 2]; mask: [B] bool or None.
+      ks: static tuple of k values (each <= K).
+
+    Returns:
+      dict with ``minADE_{k}``, ``minFDE_{k}``, ``ADE_at_minFDE_{k}`` (scalar arrays) per k.
+    """
+    out = {}
+    for k in ks:
+        if k > pred.shape[1]:
+            raise ValueError(f"k={k} exceeds the {pred.shape[1]} predictions")
+        p = pred[:, :k]
+        out[f"minADE_{k}"] = masked_mean(min_ade(p, gt), mask)
+        out[f"minFDE_{k}"] = masked_mean(min_fde(p, gt), mask)
+        out[f"ADE_at_minFDE_{k}"] = masked_mean(ade_at_min_fde(p, gt), mask)
+    return out
+
+
+def decline_table(values: dict[int, float]) -> dict[int, float]:
+    """Table IV's decline rates as the paper's numbers actually are (method-notes §7.4).
+
+    For every K but the largest: ``100 * (value(K) / value(next larger K) - 1)`` percent,
+    e.g. {20: 8.29, 14: 9.40, 8: 10.91, 2: 15.56} -> {14: 13.39..., 8: 16.06..., 2: 42.62...}
+    (full precision; round for display). Plain Python floats.
+    """
+    ks = sorted(values, reverse=True)
+    return {k: 100.0 * (float(values[k]) / float(values[prev]) - 1.0)
+            for prev, k in zip(ks[:-1], ks[1:])}

@@ -1,0 +1,139 @@
+"""DPIU assembled from its pieces: scales -> memory retrieval -> intent chain -> generator.
+
+Everything here is a pure function of (params, banks, batch, key); `cfg` is static.
+params = {"ae": (scale params ...), "addr": (scale params ...), "gen": ..., "disc": ...};
+banks = tuple of `memory.Bank`, one per scale.
+"""
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from dpiu_jax import intent, memory
+from dpiu_jax.batch import Batch
+from dpiu_jax.config import Config
+from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
+from dpiu_jax.transforms import Inputs, normalize, to_world
+
+
+class Modules(NamedTuple):
+    ae: tuple[IntentionNet, ...]
+    addr: tuple[Addresser, ...]
+    gen: Generator
+    disc: Discriminator
+
+
+class Prediction(NamedTuple):
+    """traj: [B, K, T_pred, 2] world coordinates; intentions: [B, K, 2] world; probs: [B, K]."""
+    traj: jax.Array
+    intentions: jax.Array
+    probs: jax.Array
+
+
+@functools.lru_cache(maxsize=None)
+def modules(cfg: Config) -> Modules:
+    m = cfg.model
+    ae = tuple(IntentionNet(window=w, feat_dim=m.feat_dim, conv_channels=m.conv_channels,
+                            mlp_hidden=m.mlp_hidden, social_rounds=m.social_rounds,
+                            two_stage=m.two_stage) for w in m.windows)
+    addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden) for _ in m.windows)
+    return Modules(ae, addr, Generator(cfg.data.t_pred, m.gen_hidden, m.dest_embed),
+                   Discriminator(m.disc_hidden))
+
+
+def scale_inputs(inputs: Inputs, window: int) -> Inputs:
+    """The last `window` observed steps of target and neighbours (eq. 1, method-notes A1)."""
+    return Inputs(inputs.past[:, -window:], inputs.nbr[:, :, -window:], inputs.nbr_mask)
+
+
+def init_params(key: jax.Array, cfg: Config) -> dict:
+    """Fresh parameters for every network."""
+    mods = modules(cfg)
+    b, n, t, tp, f = 2, cfg.data.max_neighbors, cfg.data.t_obs, cfg.data.t_pred, cfg.model.feat_dim
+    keys = jax.random.split(key, 2 * len(mods.ae) + 2)
+    ae, addr = [], []
+    for i, (net, a) in enumerate(zip(mods.ae, mods.addr)):
+        w = net.window
+        ae.append(net.init(keys[2 * i], jnp.zeros((b, w, 2)), jnp.zeros((b, n, w, 2)),
+                           jnp.ones((b, n), bool), jnp.zeros((b, 2, 2))))
+        addr.append(a.init(keys[2 * i + 1], jnp.zeros((b, 2 * f)), jnp.zeros((b, 3, 2 * f))))
+    gen = mods.gen.init(keys[-2], jnp.zeros((b, 2 * f)), jnp.zeros((b, 2)),
+                        jnp.zeros((b, cfg.model.noise_dim)))
+    disc = mods.disc.init(keys[-1], jnp.zeros((b, t + tp, 2)))
+    return {"ae": tuple(ae), "addr": tuple(addr), "gen": gen, "disc": disc}
+
+
+def encode(params: dict, inputs: Inputs, cfg: Config) -> tuple[jax.Array, ...]:
+    """f_past^r = [st^r; v^r] for every scale (eq. 2-6): tuple of [B, 2F]."""
+    mods = modules(cfg)
+    return tuple(net.apply(p, *scale_inputs(inputs, net.window), method=IntentionNet.encode)
+                 for net, p in zip(mods.ae, params["ae"]))
+
+
+def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
+    """Eq. 10-11 per scale: raw-cosine prefilter, addresser re-ranking, decoding of the top L^r.
+
+    Returns (coarse: tuple of [B, L_r, 2], scores: tuple of [B, L_r], f_past: tuple of [B, 2F]).
+    """
+    mods = modules(cfg)
+    ic = cfg.intent
+    feats = encode(params, inputs, cfg)
+    coarse, scores = [], []
+    for r, (net, addr, bank, q) in enumerate(zip(mods.ae, mods.addr, banks, feats)):
+        _, cand = memory.retrieve(q, bank.keys, bank.valid, ic.prefilter[r])     # [B, P]
+        s = addr.apply(params["addr"][r], q, bank.keys[cand])                    # [B, P]
+        s = jnp.where(bank.valid[cand], s, -jnp.inf)
+        s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
+        idx = jnp.take_along_axis(cand, j, 1)
+        L = ic.num_retrieved[r]
+        past = scale_inputs(inputs, net.window).past
+        dest, _ = net.apply(params["ae"][r],
+                            jnp.broadcast_to(q[:, None], (q.shape[0], L, q.shape[-1])),
+                            bank.values[idx],
+                            jnp.broadcast_to(past[:, None], (past.shape[0], L) + past.shape[1:]),
+                            method=IntentionNet.decode)
+        coarse.append(dest)
+        scores.append(s_top)
+    return tuple(coarse), tuple(scores), feats
+
+
+def generate(params: dict, f_past: jax.Array, intentions: jax.Array, key: jax.Array,
+             cfg: Config) -> jax.Array:
+    """Complete K intentions into trajectories (eq. 22-24): f_past [B, 2F], intentions
+    [B, K, 2] -> [B, K, T_pred, 2] in the normalised frame (last point = intention)."""
+    b, k = intentions.shape[:2]
+    z = jax.random.normal(key, (b, k, cfg.model.noise_dim))
+    fp = jnp.broadcast_to(f_past[:, None], (b, k, f_past.shape[-1]))
+    return modules(cfg).gen.apply(params["gen"], fp, intentions, z)
+
+
+def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Config,
+            k: int) -> Prediction:
+    """The whole inference pipeline for a batch: K trajectories with probabilities."""
+    inputs, frame = normalize(batch, cfg.data)
+    coarse, scores, feats = coarse_intentions(params, banks, inputs, cfg)
+    k_int, k_gen = jax.random.split(key)
+    ints, probs = intent.predict_intentions(coarse, scores, k_int, cfg.intent, k)
+    traj = generate(params, feats[0], ints, k_gen, cfg)
+    return Prediction(to_world(traj, frame), to_world(ints, frame), probs)
+
+
+def intention_points(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Config,
+                     k: int) -> tuple[jax.Array, jax.Array]:
+    """Only the K intentions (normalised frame) and their probabilities; used to validate the
+    addresser stage without the generator."""
+    inputs, _ = normalize(batch, cfg.data)
+    coarse, scores, _ = coarse_intentions(params, banks, inputs, cfg)
+    return intent.predict_intentions(coarse, scores, key, cfg.intent, k)
+
+
+def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> jax.Array:
+    """Discriminator logits for [X; Y] (normalised frame): [B, T_obs, 2], [B, T_pred, 2] -> [B]."""
+    return modules(cfg).disc.apply(params["disc"], jnp.concatenate([past, fut], 1))
+
+
+__all__ = ["Modules", "Prediction", "modules", "init_params", "encode", "coarse_intentions",
+           "generate", "predict", "intention_points", "discriminate", "cosine"]

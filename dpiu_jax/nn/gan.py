@@ -1,0 +1,50 @@
+"""GRU conditional GAN for trajectory fulfilment (eq. 22-26, method-notes A11)."""
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from dpiu_jax.nn.encoders import MLP
+
+
+class Generator(nn.Module):
+    """f_traj = [f_past^full; F_d(y)] (eq. 22); h_0 = tanh(Dense([f_traj; z])); the GRU receives
+    f_traj at every step (eq. 23); F_Gtraj maps each state to a 2-D offset (eq. 24) around the
+    straight line to the intention. The last point IS the intention.
+
+    Args:
+      f_past: [..., 2F]; intention: [..., 2]; z: [..., noise_dim].
+    Returns:
+      [..., T_pred, 2] trajectory relative to the last observed point.
+    """
+    t_pred: int
+    hidden: int = 64
+    dest_embed: int = 16
+
+    @nn.compact
+    def __call__(self, f_past, intention, z):
+        lead = f_past.shape[:-1]
+        f_traj = jnp.concatenate([f_past, MLP((8,), self.dest_embed, name="dest_encoder")(intention)], -1)
+        f_traj = f_traj.reshape((-1, f_traj.shape[-1]))
+        zz = z.reshape((-1, z.shape[-1]))
+        h0 = jnp.tanh(nn.Dense(self.hidden, name="init")(jnp.concatenate([f_traj, zz], -1)))
+        steps = jnp.broadcast_to(f_traj[:, None], (f_traj.shape[0], self.t_pred - 1, f_traj.shape[-1]))
+        out = nn.RNN(nn.GRUCell(self.hidden))(steps, initial_carry=h0)     # [M, T-1, H]
+        offsets = nn.Dense(2, name="out")(out)
+        y = intention.reshape((-1, 2))
+        frac = jnp.arange(1, self.t_pred, dtype=y.dtype) / self.t_pred
+        traj = frac[None, :, None] * y[:, None] + offsets
+        traj = jnp.concatenate([traj, y[:, None]], 1)
+        return traj.reshape(lead + (self.t_pred, 2))
+
+
+class Discriminator(nn.Module):
+    """GRU over Z = [X; Y] (relative coordinates, [B, T_obs + T_pred, 2]) -> MLP -> logit [B]."""
+    hidden: int = 64
+
+    @nn.compact
+    def __call__(self, traj):
+        h = nn.relu(nn.Dense(32)(traj))
+        carry, _ = nn.RNN(nn.GRUCell(self.hidden), return_carry=True)(h)
+        return MLP((self.hidden,), 1)(carry)[..., 0]

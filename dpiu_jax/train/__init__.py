@@ -1,0 +1,1 @@
+"""Training shell: stage step functions, the resumable loop, orbax checkpoints."""

@@ -1,0 +1,129 @@
+"""Orbax checkpoints: the resumable run state and the exported (shipped) model.
+
+Layout of a workdir:
+  ckpt/<n>/      resumable run states (every train state, banks, JSON meta), atomic, last 2 kept
+  model/<n>/     the exported model: best params + memory banks (float16) + JSON meta
+  config.json    the resolved config; metrics.jsonl, the training log
+"""
+from __future__ import annotations
+
+import importlib.metadata
+import platform
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+
+
+class CheckpointError(Exception):
+    """A checkpoint that is missing, incomplete or incompatible with the code or config."""
+
+
+PACKAGES = ("jax", "jaxlib", "flax", "optax", "orbax-checkpoint", "chex", "numpy", "dpiu-jax")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for p in PACKAGES:
+        try:
+            out[p] = importlib.metadata.version(p)
+        except importlib.metadata.PackageNotFoundError:
+            out[p] = None
+    return out
+
+
+def _abstract(tree):
+    return jax.tree.map(ocp.utils.to_shape_dtype_struct, tree)
+
+
+class Manager:
+    """Thin wrapper over `ocp.CheckpointManager` saving `Composite(state=..., meta=...)`."""
+
+    def __init__(self, directory: str | Path, max_to_keep: int = 2):
+        self.directory = Path(directory).absolute()
+        self._mngr = ocp.CheckpointManager(
+            self.directory, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True))
+
+    def latest(self) -> int | None:
+        return self._mngr.latest_step()
+
+    def save(self, step: int, state: Any, meta: dict) -> None:
+        self._mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
+                                                      meta=ocp.args.JsonSave(meta)), force=True)
+        self._mngr.wait_until_finished()
+
+    def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict]:
+        step = self.latest() if step is None else step
+        if step is None:
+            raise CheckpointError(f"{self.directory}: no checkpoint found")
+        try:
+            r = self._mngr.restore(step, args=ocp.args.Composite(
+                state=ocp.args.StandardRestore(_abstract(like)), meta=ocp.args.JsonRestore()))
+        except Exception as e:  # orbax raises many types; report one clear error
+            raise CheckpointError(
+                f"{self.directory}/{step}: cannot be read ({type(e).__name__}: {str(e)[:300]}). "
+                "It may be incomplete, from another config, or from an incompatible version.") from None
+        return r["state"], r["meta"]
+
+    def restore_meta(self, step: int | None = None) -> dict:
+        step = self.latest() if step is None else step
+        if step is None:
+            raise CheckpointError(f"{self.directory}: no checkpoint found")
+        try:
+            return self._mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+        except Exception as e:
+            raise CheckpointError(f"{self.directory}/{step}: metadata cannot be read ({e})") from None
+
+    def close(self) -> None:
+        self._mngr.close()
+
+
+def cast_banks(banks, dtype):
+    """Cast the float arrays of the memory banks (keys, values, starts, dests) to dtype."""
+    return jax.tree.map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, banks)
+
+
+def model_dir(path: str | Path) -> Path:
+    """Accept a workdir (holding model/) or a model directory itself."""
+    p = Path(path)
+    return p / "model" if (p / "model").is_dir() else p
+
+
+def save_model(path: str | Path, params: dict, banks: tuple, meta: dict, store_dtype: str) -> None:
+    m = Manager(model_dir_for_write(path), max_to_keep=1)
+    step = (m.latest() or 0) + 1
+    m.save(step, {"params": params, "banks": cast_banks(banks, jnp.dtype(store_dtype))}, meta)
+    m.close()
+
+
+def model_dir_for_write(path: str | Path) -> Path:
+    return Path(path) / "model"
+
+
+def load_model(path: str | Path, like_params: dict, like_banks: tuple, store_dtype: str):
+    """Restore (params, banks as float32, meta) from a model directory or workdir."""
+    d = model_dir(path)
+    if not d.is_dir():
+        raise CheckpointError(f"{path}: no model checkpoint here (expected {d}/<step>/)")
+    m = Manager(d, max_to_keep=1)
+    like = {"params": like_params, "banks": cast_banks(like_banks, jnp.dtype(store_dtype))}
+    state, meta = m.restore(like)
+    m.close()
+    return state["params"], cast_banks(state["banks"], jnp.float32), meta
+
+
+def read_model_meta(path: str | Path) -> dict:
+    d = model_dir(path)
+    if not d.is_dir():
+        raise CheckpointError(f"{path}: no model checkpoint here (expected {d}/<step>/)")
+    m = Manager(d, max_to_keep=1)
+    meta = m.restore_meta()
+    m.close()
+    return meta
+
+
+__all__ = ["CheckpointError", "Manager", "versions", "save_model", "load_model", "read_model_meta",
+           "model_dir", "cast_banks", "np"]

@@ -1,0 +1,281 @@
+"""The resumable multi-stage training loop (the impure shell around `stages`).
+
+Every stage selects its best state on the validation split. The whole run state is saved
+with orbax every `ckpt_every_steps` steps and at every epoch end; re-running the same command
+continues from the last checkpoint, and because data order (seed, epoch) and step keys
+(fold_in(seed, step)) are pure functions, it ends with the same result as an uninterrupted run.
+"""
+from __future__ import annotations
+
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from dpiu_jax import config as config_lib
+from dpiu_jax import memory, model
+from dpiu_jax.config import Config
+from dpiu_jax.data import iterate_batches, load_split
+from dpiu_jax.data.batching import num_batches
+from dpiu_jax.data.samples import concatenate
+from dpiu_jax.train import checkpoint, stages
+
+VAL_MAX = 2048  # validation uses at most this many samples (an even, fixed subset)
+
+
+def load_training_data(cfg: Config, data_root):
+    train = load_split(cfg.data.dataset, "train", data_root, cfg.data)
+    if cfg.data.augment_reverse:
+        train = concatenate([train, train.reversed()])
+    val = load_split(cfg.data.dataset, "val", data_root, cfg.data)
+    if len(val) > VAL_MAX:
+        val = val.subset(np.linspace(0, len(val) - 1, VAL_MAX).astype(int))
+    return train, val
+
+
+def empty_banks(cfg: Config) -> tuple:
+    f, cap = cfg.model.feat_dim, cfg.memory.capacity
+    return tuple(memory.Bank(jnp.zeros((cap, 2 * f)), jnp.zeros((cap, f)), jnp.zeros((cap, 2)),
+                             jnp.zeros((cap, 2)), jnp.zeros((cap,), bool)) for _ in cfg.model.windows)
+
+
+def fresh_run(cfg: Config) -> dict:
+    """The whole resumable state as one pytree."""
+    t = cfg.train
+    p = model.init_params(jax.random.key(t.seed), cfg)
+    return {
+        "ae": stages.make_state(p["ae"], t.ae_lr, t.clip), "ae_best": p["ae"],
+        "addr": stages.make_state(p["addr"], t.addr_warm_lr, t.clip), "addr_best": p["addr"],
+        "gen": stages.make_state(p["gen"], t.gen_lr, t.clip), "gen_best": p["gen"],
+        "disc": stages.make_state(p["disc"], t.disc_lr, t.clip),
+        "banks": empty_banks(cfg),
+    }
+
+
+def best_params(run: dict) -> dict:
+    return {"ae": run["ae_best"], "addr": run["addr_best"], "gen": run["gen_best"],
+            "disc": run["disc"].params}
+
+
+def _mean_over(samples, batch_size, fn) -> np.ndarray:
+    """Apply a jitted per-row fn over all batches of `samples`; return the per-row values."""
+    out = []
+    for i, b in enumerate(iterate_batches(samples, batch_size)):
+        vals = fn(b, i)
+        vals = vals if isinstance(vals, tuple) else (vals,)
+        out.append([np.asarray(v)[np.asarray(b.mask)] for v in vals])
+    return [np.concatenate(c) for c in zip(*out)]
+
+
+class Trainer:
+    def __init__(self, cfg: Config, workdir: str | Path, data_root=None, log: Callable = print,
+                 progress: bool = True):
+        self.cfg, self.workdir, self.log, self.progress = cfg, Path(workdir), log, progress
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        self.train, self.val = load_training_data(cfg, data_root)
+        self.log(f"[data] {cfg.data.dataset}: {len(self.train)} train samples, "
+                 f"{len(self.val)} validation samples ({self.train.units})")
+        (self.workdir / "config.json").write_text(json.dumps(config_lib.to_dict(cfg), indent=2))
+        self.mngr = checkpoint.Manager(self.workdir / "ckpt")
+        self.run = fresh_run(cfg)
+        self.meta = {"stage": 0, "epoch": 0, "batch": 0, "step": 0, "save": 0, "best": {},
+                     "seconds": {}, "config": config_lib.to_dict(cfg),
+                     "versions": checkpoint.versions(), "data": self.train.identity}
+        if self.mngr.latest() is not None:
+            self.run, meta = self.mngr.restore(self.run)
+            if meta.get("config") != self.meta["config"]:
+                raise checkpoint.CheckpointError(
+                    f"{self.workdir}/ckpt holds a run with another config; use a new --workdir")
+            self.meta = meta
+            self.log(f"[resume] stage {stages.STAGES[min(meta['stage'], len(stages.STAGES) - 1)]}"
+                     f" epoch {meta['epoch']} batch {meta['batch']} (step {meta['step']})")
+        self.key = jax.random.key(cfg.train.seed)
+        self._jit()
+
+    # ------------------------------------------------------------------ jitted functions
+    def _jit(self):
+        cfg = self.cfg
+        self.ae_step = jax.jit(functools.partial(stages.ae_step, cfg=cfg))
+        self.ae_eval = jax.jit(functools.partial(stages.ae_eval, cfg=cfg))
+        self.bank_features = jax.jit(functools.partial(stages.bank_features, cfg=cfg))
+        self.addr_steps = {w: jax.jit(functools.partial(stages.addr_step, cfg=cfg, warm=w))
+                           for w in (True, False)}
+        self.int_eval = jax.jit(functools.partial(stages.intention_eval, cfg=cfg, k=cfg.intent.num_intentions))
+        self.gan_step = jax.jit(functools.partial(stages.gan_step, cfg=cfg))
+        self.pred_eval = jax.jit(functools.partial(stages.predict_eval, cfg=cfg, k=cfg.intent.num_intentions))
+
+    def _log_metrics(self, rec: dict):
+        rec = dict(rec, time=time.time())
+        with open(self.workdir / "metrics.jsonl", "a") as f:
+            f.write(json.dumps(rec) + "\n")
+
+    def save(self):
+        self.meta["save"] += 1
+        self.mngr.save(self.meta["save"], self.run, self.meta)
+
+    # ------------------------------------------------------------------------ the stages
+    def run_all(self, only: str | None = None) -> dict:
+        for si, name in enumerate(stages.STAGES):
+            if si < self.meta["stage"]:
+                continue
+            if only is not None and name != only:
+                self.log(f"[stage] {name}: not run (--stage {only})")
+                break
+            t0 = time.time()
+            getattr(self, f"stage_{name}")()
+            self.meta["seconds"][name] = self.meta["seconds"].get(name, 0.0) + time.time() - t0
+            self.meta.update(stage=si + 1, epoch=0, batch=0)
+            self.save()
+        if self.meta["stage"] >= len(stages.STAGES):
+            self.export()
+        self.mngr.close()
+        return self.meta
+
+    def _epochs(self, name: str, n_epochs: int, step: Callable, validate: Callable | None,
+                best_key: str | None, lower_is_better: bool = True):
+        cfg, bs = self.cfg, self.cfg.train.batch_size
+        nb = num_batches(len(self.train), bs)
+        stage_salt = stages.STAGES.index(name) * 100_003
+        while self.meta["epoch"] < n_epochs:
+            ep = self.meta["epoch"]
+            bar = tqdm(total=nb, initial=self.meta["batch"], desc=f"{name} {ep + 1}/{n_epochs}",
+                       disable=not self.progress, file=sys.stdout, leave=False, dynamic_ncols=True)
+            loss_sum, loss_n = 0.0, 0
+            losses = []
+            for bi, batch in enumerate(iterate_batches(self.train, bs, shuffle=True,
+                                                       seed=cfg.train.seed, epoch=ep + stage_salt)):
+                if bi < self.meta["batch"]:
+                    continue
+                key = jax.random.fold_in(self.key, self.meta["step"])
+                losses.append(step(batch, key))
+                self.meta["step"] += 1
+                self.meta["batch"] = bi + 1
+                bar.update(1)
+                if len(losses) >= 20:
+                    vals = [float(x) for x in losses]
+                    loss_sum, loss_n = loss_sum + sum(vals), loss_n + len(vals)
+                    losses = []
+                    bar.set_postfix(loss=f"{loss_sum / loss_n:.4f}")
+                if self.meta["step"] % cfg.train.ckpt_every_steps == 0:
+                    self.save()
+            vals = [float(x) for x in losses]
+            loss_sum, loss_n = loss_sum + sum(vals), loss_n + len(vals)
+            bar.close()
+            rec = {"stage": name, "epoch": ep + 1, "train_loss": loss_sum / max(loss_n, 1)}
+            if validate is not None and ((ep + 1) % cfg.train.eval_every == 0 or ep + 1 == n_epochs):
+                val = validate()
+                rec.update(val)
+                score = val["val_score"]
+                best = self.meta["best"].get(name)
+                better = best is None or (score < best if lower_is_better else score > best)
+                if better:
+                    self.meta["best"][name] = score
+                    self.run[best_key] = self._current(name)
+                rec["best"] = self.meta["best"][name]
+            elif best_key is not None:
+                self.run[best_key] = self._current(name)
+            self.log(" ".join([f"[{name}] epoch {ep + 1}/{n_epochs}"] +
+                              [f"{k}={v:.4f}" if isinstance(v, float) else f"{k}={v}"
+                               for k, v in rec.items() if k not in ("stage", "epoch")]))
+            self._log_metrics(rec)
+            self.meta["epoch"] = ep + 1
+            self.meta["batch"] = 0
+            self.save()
+
+    def _current(self, name: str):
+        return {"ae": lambda: self.run["ae"].params, "addr_warm": lambda: self.run["addr"].params,
+                "addr": lambda: self.run["addr"].params, "gan": lambda: self.run["gen"].params}[name]()
+
+    def stage_ae(self):
+        def step(batch, key):
+            self.run["ae"], loss = self.ae_step(self.run["ae"], batch, key)
+            return loss
+
+        def validate():
+            (err,) = _mean_over(self.val, self.cfg.train.batch_size,
+                                lambda b, i: self.ae_eval(self.run["ae"].params, b))
+            return {"val_ae_fde": float(err.mean()), "val_score": float(err.mean())}
+
+        self._epochs("ae", self.cfg.train.ae_epochs, step, validate, "ae_best")
+
+    def stage_bank(self):
+        feats = _mean_over(self.train, self.cfg.train.batch_size,
+                           lambda b, i: tuple(x for scale in self.bank_features(self.run["ae_best"], b)
+                                              for x in scale))
+        banks, msgs = [], []
+        mc = self.cfg.memory
+        for r in range(len(self.cfg.model.windows)):
+            k, v, s, d = feats[4 * r: 4 * r + 4]
+            bank = memory.build_bank(k, v, s, d, mc.theta_his, mc.theta_des, mc.capacity)
+            n_valid = int(np.asarray(bank.valid).sum())
+            need = self.cfg.intent.prefilter[r]
+            if n_valid < need:
+                raise ValueError(f"memory bank of scale {r} holds {n_valid} items, fewer than the "
+                                 f"{need} candidates intent.prefilter asks for; lower it or the thresholds")
+            banks.append(bank)
+            msgs.append(f"scale {self.cfg.model.windows[r]}: {len(k)} -> {n_valid}")
+        self.run["banks"] = tuple(banks)
+        self.log("[bank] items kept after the eq. 9 filter: " + ", ".join(msgs))
+        self._log_metrics({"stage": "bank", "sizes": msgs})
+
+    def _int_validate(self):
+        params = {"ae": self.run["ae_best"], "addr": self.run["addr"].params}
+        key = jax.random.key(self.cfg.train.eval_seed)
+        (err,) = _mean_over(self.val, self.cfg.train.batch_size,
+                            lambda b, i: self.int_eval(params, self.run["banks"], b, jax.random.fold_in(key, i)))
+        return {"val_intent_minFDE": float(err.mean()), "val_score": float(err.mean())}
+
+    def stage_addr_warm(self):
+        def step(batch, key):
+            self.run["addr"], loss = self.addr_steps[True](self.run["addr"], self.run["ae_best"],
+                                                           self.run["banks"], batch, key)
+            return loss
+        self._epochs("addr_warm", self.cfg.train.addr_warm_epochs, step, None, "addr_best")
+
+    def stage_addr(self):
+        if self.meta["epoch"] == 0 and self.meta["batch"] == 0:   # fine-tune with its own lr
+            t = self.cfg.train
+            self.run["addr"] = stages.make_state(self.run["addr_best"], t.addr_lr, t.clip)
+
+        def step(batch, key):
+            self.run["addr"], loss = self.addr_steps[False](self.run["addr"], self.run["ae_best"],
+                                                            self.run["banks"], batch, key)
+            return loss
+        self._epochs("addr", self.cfg.train.addr_epochs, step, self._int_validate, "addr_best")
+
+    def stage_gan(self):
+        def step(batch, key):
+            self.run["gen"], self.run["disc"], logs = self.gan_step(
+                self.run["gen"], self.run["disc"], self.run["ae_best"], batch, key)
+            return logs["traj_loss"]
+
+        def validate():
+            params = dict(best_params(self.run), gen=self.run["gen"].params)
+            key = jax.random.key(self.cfg.train.eval_seed)
+            ade, fde, afde = _mean_over(self.val, self.cfg.train.batch_size,
+                                        lambda b, i: self.pred_eval(params, self.run["banks"], b,
+                                                                    jax.random.fold_in(key, i)))
+            k = self.cfg.intent.num_intentions
+            return {f"val_minADE_{k}": float(ade.mean()), f"val_minFDE_{k}": float(fde.mean()),
+                    f"val_ADE_at_minFDE_{k}": float(afde.mean()), "val_score": float(ade.mean() + fde.mean())}
+
+        self._epochs("gan", self.cfg.train.gan_epochs, step, validate, "gen_best")
+
+    def export(self):
+        meta = {k: self.meta[k] for k in ("config", "versions", "data", "best", "seconds", "step")}
+        checkpoint.save_model(self.workdir, best_params(self.run), self.run["banks"], meta,
+                              self.cfg.memory.store_dtype)
+        self.log(f"[export] model written to {checkpoint.model_dir_for_write(self.workdir)}")
+
+
+def train_and_evaluate(cfg: Config, workdir, data_root=None, stage: str | None = None,
+                       log: Callable = print, progress: bool = True) -> dict:
+    """Train every stage (or only `stage`, if the earlier ones are done) and export the model."""
+    return Trainer(cfg, workdir, data_root, log, progress).run_all(only=stage)

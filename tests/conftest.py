@@ -1,0 +1,13 @@
+from pathlib import Path
+
+import pytest
+
+_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def data_root() -> str:
+    """The benchmark data at ../shared/data (relative to the repo root), or skip."""
+    if not _DATA.is_dir():
+        pytest.skip(f"benchmark data not found at ../shared/data: {_DATA} does not exist")
+    return str(_DATA)
