@@ -1,17 +1,24 @@
 """SDD TrajNet split in pixels. Paper §IV-B: θ = 1 px, L = 120/180/240; MemoNet: reversal
-augmentation, addresser label threshold 80 px, endpoint noise 5 px."""
-from dpiu_jax.config import Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig, TrainConfig
+augmentation, addresser label threshold 80 px, endpoint noise 5 px.
+
+The networks see coordinates divided by a constant 20 px (`ScaleConfig("constant", value=20)`),
+so every length below that acts in the model frame is in units of 20 px: θ = 0.05 (= 1 px),
+label threshold 4 (= 80 px), noise 0.25 (= 5 px), KDE bandwidth 0.75 (= 15 px). Predictions
+are mapped back, so every reported number is in pixels."""
+from dpiu_jax.config import (Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig,
+                             ScaleConfig, TrainConfig)
 
 
 def get_config():
     return Config(
         name="sdd",
-        data=DataConfig(dataset="sdd", t_obs=8, t_pred=12, max_neighbors=8, augment_reverse=True),
+        data=DataConfig(dataset="sdd", t_obs=8, t_pred=12, max_neighbors=8, augment_reverse=True,
+                        scale=ScaleConfig("constant", 0.0, 20.0)),
         model=ModelConfig(),
-        memory=MemoryConfig(theta_his=1.0, theta_des=1.0, capacity=8192),
+        memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=8192),
         intent=IntentConfig(num_retrieved=(120, 180, 240), prefilter=(200, 225, 300),
-                            kde_bandwidth=15.0, literal_bandwidth=0.05),
-        train=TrainConfig(seed=0, batch_size=256, ae_epochs=20, addr_warm_epochs=1, addr_epochs=3,
-                          gan_epochs=8, addr_label_thresh=80.0, dest_noise=5.0,
+                            kde_bandwidth=0.75, literal_bandwidth=0.05),
+        train=TrainConfig(seed=0, batch_size=256, ae_epochs=15, addr_warm_epochs=1, addr_epochs=3,
+                          gan_epochs=6, addr_label_thresh=4.0, dest_noise=0.25,
                           ckpt_every_steps=200),
     )

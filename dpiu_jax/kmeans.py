@@ -26,10 +26,14 @@ def _sq_dists(points: jax.Array, centers: jax.Array) -> jax.Array:
     return jnp.sum(diff * diff, axis=-1)
 
 
-def _sample_index(key: jax.Array, probs: jax.Array) -> jax.Array:
-    """Draw one index with probability proportional to `probs` ([N], >= 0, not all 0)."""
-    logits = jnp.where(probs > 0, jnp.log(jnp.where(probs > 0, probs, 1.0)), -jnp.inf)
-    return jax.random.categorical(key, logits)
+def _sample_index(u: jax.Array, probs: jax.Array) -> jax.Array:
+    """Inverse-CDF draw of one index with probability proportional to `probs` ([N], >= 0,
+    not all 0) from a uniform `u` in [0, 1). Entries with probability 0 are never drawn
+    (the first index whose cumulative sum exceeds ``u * total`` has a positive mass)."""
+    cdf = jnp.cumsum(probs)
+    idx = jnp.sum(cdf <= u * cdf[-1])
+    last_pos = probs.shape[0] - 1 - jnp.argmax(probs[::-1] > 0)   # guard against rounding
+    return jnp.minimum(idx, last_pos)
 
 
 @functools.partial(jax.jit, static_argnames=("num_clusters",))
@@ -56,9 +60,10 @@ def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
     weights = jax.lax.stop_gradient(jnp.asarray(weights, points.dtype))
     n = points.shape[0]
     base = jnp.where(jnp.sum(weights) > 0, weights, jnp.ones((n,), points.dtype))
-    keys = jax.random.split(key, num_clusters)
+    # One uniform per centre, drawn up front (cheap to compile; no PRNG inside the loop).
+    u = jax.random.uniform(key, (num_clusters,), points.dtype)
 
-    first = _sample_index(keys[0], base)
+    first = _sample_index(u[0], base)
     centers = jnp.zeros((num_clusters, 2), points.dtype).at[0].set(points[first])
     min_d2 = jnp.sum((points - points[first]) ** 2, axis=-1)
 
@@ -66,7 +71,7 @@ def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
         centers, min_d2 = carry
         prob = base * min_d2
         prob = jnp.where(jnp.sum(prob) > 0, prob, base)
-        idx = _sample_index(keys[c], prob)
+        idx = _sample_index(u[c], prob)
         new = points[idx]
         centers = centers.at[c].set(new)
         min_d2 = jnp.minimum(min_d2, jnp.sum((points - new) ** 2, axis=-1))

@@ -73,10 +73,15 @@ def filter_redundant(starts: jax.Array, dests: jax.Array, theta_his: float | jax
     cmp = jnp.less if strict else jnp.less_equal
     cap = nb * bs + cs                       # buffer rounded up so every chunk slice fits
 
-    def close(sa, da, sb, db):               # [2, a], [2, a], [2, b], [2, b] -> [a, b]
+    def excess(sa, da, sb, db):              # [2, a], [2, a], [2, b], [2, b] -> [a, b]
+        # max(ds - th2, dd - td2) <= 0  <=>  ds <= th2 and dd <= td2 (the sign of a float
+        # difference is exact); a float min-reduction is ~5x faster on CPU than a bool any.
         ds = (sa[0][:, None] - sb[0][None]) ** 2 + (sa[1][:, None] - sb[1][None]) ** 2
         dd = (da[0][:, None] - db[0][None]) ** 2 + (da[1][:, None] - db[1][None]) ** 2
-        return cmp(ds, th2) & cmp(dd, td2)
+        return jnp.maximum(ds - th2, dd - td2)
+
+    def close(sa, da, sb, db):
+        return cmp(excess(sa, da, sb, db), 0.0)
 
     def block_body(b, carry):
         keep, buf_s, buf_d, n_kept = carry
@@ -90,7 +95,7 @@ def filter_redundant(starts: jax.Array, dests: jax.Array, theta_his: float | jax
             i, red = c
             ks = jax.lax.dynamic_slice_in_dim(buf_s, i * cs, cs, axis=1)
             kd = jax.lax.dynamic_slice_in_dim(buf_d, i * cs, cs, axis=1)
-            return i + 1, red | jnp.any(close(sb, db, ks, kd), axis=1)
+            return i + 1, red | cmp(jnp.min(excess(sb, db, ks, kd), axis=1), 0.0)
 
         _, prev_red = jax.lax.while_loop(chunk_cond, chunk_body,
                                          (jnp.int32(0), jnp.zeros((bs,), bool)))

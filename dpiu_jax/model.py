@@ -73,6 +73,15 @@ def encode(params: dict, inputs: Inputs, cfg: Config) -> tuple[jax.Array, ...]:
                  for net, p in zip(mods.ae, params["ae"]))
 
 
+def address(addr: Addresser, p, q: jax.Array, bank_keys: jax.Array, cand: jax.Array) -> jax.Array:
+    """Addresser scores (eq. 10) of queries q [B, D] against bank items cand [B, P]: the memory
+    half W_m is applied once to the whole bank [M, D] (it does not depend on the query), then
+    gathered; far cheaper than embedding B x P candidates."""
+    eq = addr.apply(p, q, method=Addresser.embed_query)                         # [B, D]
+    em = addr.apply(p, bank_keys, method=Addresser.embed_memory)                # [M, D]
+    return cosine(eq[:, None], em[jnp.maximum(cand, 0)])
+
+
 def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
     """Eq. 10-11 per scale: raw-cosine prefilter, addresser re-ranking, decoding of the top L^r.
 
@@ -84,8 +93,8 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
     coarse, scores = [], []
     for r, (net, addr, bank, q) in enumerate(zip(mods.ae, mods.addr, banks, feats)):
         _, cand = memory.retrieve(q, bank.keys, bank.valid, ic.prefilter[r])     # [B, P]
-        s = addr.apply(params["addr"][r], q, bank.keys[cand])                    # [B, P]
-        s = jnp.where(bank.valid[cand], s, -jnp.inf)
+        s = address(addr, params["addr"][r], q, bank.keys, cand)                 # [B, P]
+        s = jnp.where((cand >= 0) & bank.valid[cand], s, -jnp.inf)
         s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
         idx = jnp.take_along_axis(cand, j, 1)
         L = ic.num_retrieved[r]

@@ -99,16 +99,16 @@ def addr_loss(addr_params, ae_params, banks, inputs, fut, mask, cfg: Config, war
     total = 0.0
     for r, (q, cand) in enumerate(_candidates(ae_params, banks, inputs, cfg)):
         bank, a, p = banks[r], mods.addr[r], addr_params[r]
-        mem = bank.keys[cand]                                               # [B, P, D]
         if warm:
             eq = ((a.apply(p, q, method=Addresser.embed_query) - q) ** 2).mean(-1)
-            em = ((a.apply(p, mem, method=Addresser.embed_memory) - mem) ** 2).mean((-1, -2))
-            total = total + masked_mean(eq + em, mask)
+            em = ((a.apply(p, bank.keys, method=Addresser.embed_memory) - bank.keys) ** 2).mean(-1)
+            em = (em * bank.valid).sum() / jnp.maximum(bank.valid.sum(), 1)
+            total = total + masked_mean(eq, mask) + em
         else:
-            s = a.apply(p, q, mem)                                          # [B, P]
+            s = model.address(a, p, q, bank.keys, cand)                     # [B, P]
             d = jnp.linalg.norm(bank.dests[cand] - fut[:, None, -1], axis=-1)
             label = jnp.maximum(0.0, (thr - d) / thr)
-            m = (d <= thr) & bank.valid[cand] & mask[:, None]
+            m = (d <= thr) & (cand >= 0) & bank.valid[cand] & mask[:, None]
             total = total + jnp.sum(m * (s - label) ** 2) / jnp.maximum(m.sum(), 1.0)
     return total
 

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Train every dataset in turn (each run resumes where it stopped), ship the exported model
+# under checkpoints/<dataset>/ and evaluate it with the README's command.
+#   bash scripts/train_all.sh [DATA_ROOT] [datasets...]
+set -euo pipefail
+ROOT=${1:-${DPIU_DATA:-../shared/data}}
+shift || true
+SETS=${*:-"sdd eth hotel univ zara1 zara2 apolloscape"}
+PY=${PY:-.venv/bin/python}
+mkdir -p results/models results/train_logs
+for d in $SETS; do
+  start=$(date +%s)
+  "$PY" train.py --dataset "$d" --data-root "$ROOT" --workdir "runs/$d" --no-progress \
+      2>&1 | grep -v -e '^WARNING:absl' | tee -a "results/train_logs/$d.log"
+  echo "[wall] $d trained in $(( $(date +%s) - start )) s on $(nproc) cores" | tee -a "results/train_logs/$d.log"
+  rm -rf "checkpoints/$d" && mkdir -p checkpoints && cp -r "runs/$d/model" "checkpoints/$d"
+  "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "checkpoints/$d" --k 20 \
+      --json "results/models/$d.json" | tee "results/models/$d.txt"
+done

@@ -1,0 +1,74 @@
+"""Best-of-K metrics vs NumPy references, both protocols, masking and Table IV rates."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dpiu_jax.metrics import (ade_at_min_fde, decline_table, displacement, min_ade, min_fde,
+                              miss_rate, summarize)
+
+
+def data(seed=0, b=6, k=20, t=12):
+    rng = np.random.default_rng(seed)
+    gt = np.cumsum(rng.normal(0, 1, (b, t, 2)), 1).astype(np.float32)
+    pred = (gt[:, None] + rng.normal(0, 2, (b, k, t, 2))).astype(np.float32)
+    return pred, gt
+
+
+def np_ref(pred, gt):
+    d = np.sqrt(((pred - gt[:, None]) ** 2).sum(-1))           # [B, K, T]
+    ade, fde = d.mean(-1), d[..., -1]
+    return d, ade.min(1), fde.min(1), ade[np.arange(len(ade)), fde.argmin(1)]
+
+
+def test_vs_numpy():
+    pred, gt = data()
+    d, ma, mf, af = np_ref(pred, gt)
+    np.testing.assert_allclose(np.asarray(displacement(pred, gt)), d, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(min_ade(pred, gt)), ma, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(min_fde(pred, gt)), mf, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(ade_at_min_fde(pred, gt)), af, rtol=1e-5)
+    thr = float(np.median(mf))
+    np.testing.assert_array_equal(np.asarray(miss_rate(pred, gt, thr)), (mf > thr).astype(np.float32))
+
+
+def test_protocols_differ():
+    gt = np.zeros((1, 2, 2), np.float32)
+    # prediction 0: great ADE, bad FDE; prediction 1: perfect endpoint, bad start
+    pred = np.array([[[[0, 0], [0, 3]], [[10, 0], [0, 0]]]], np.float32)
+    assert float(min_ade(pred, gt)[0]) == pytest.approx(1.5)
+    assert float(min_fde(pred, gt)[0]) == pytest.approx(0.0)
+    assert float(ade_at_min_fde(pred, gt)[0]) == pytest.approx(5.0)
+
+
+def test_summarize_masked_topk():
+    pred, gt = data(1, b=8)
+    mask = np.array([1, 1, 0, 1, 0, 1, 1, 1], bool)
+    out = summarize(jnp.asarray(pred), jnp.asarray(gt), jnp.asarray(mask), ks=(20, 5))
+    assert set(out) == {f"{m}_{k}" for m in ("minADE", "minFDE", "ADE_at_minFDE") for k in (20, 5)}
+    for k in (20, 5):
+        _, ma, mf, af = np_ref(pred[:, :k], gt)
+        np.testing.assert_allclose(float(out[f"minADE_{k}"]), ma[mask].mean(), rtol=1e-5)
+        np.testing.assert_allclose(float(out[f"minFDE_{k}"]), mf[mask].mean(), rtol=1e-5)
+        np.testing.assert_allclose(float(out[f"ADE_at_minFDE_{k}"]), af[mask].mean(), rtol=1e-5)
+    # no mask = all agents; padded agents with garbage do not leak into masked means
+    all_ = summarize(pred, gt, None, ks=(20,))
+    np.testing.assert_allclose(float(all_["minADE_20"]), np_ref(pred, gt)[1].mean(), rtol=1e-5)
+    pred2 = pred.copy(); pred2[~mask] = 1e6
+    out2 = summarize(pred2, gt, mask, ks=(20, 5))
+    for key in out:
+        np.testing.assert_allclose(float(out2[key]), float(out[key]), rtol=1e-6)
+    assert float(summarize(pred, gt, np.zeros(8, bool))["minADE_20"]) == 0.0
+
+
+def test_jit_vmap():
+    pred, gt = data(2)
+    f = jax.jit(jax.vmap(min_fde))                 # extra leading axis
+    out = f(pred[None].repeat(2, 0), gt[None].repeat(2, 0))
+    np.testing.assert_allclose(np.asarray(out[1]), np_ref(pred, gt)[2], rtol=1e-5)
+
+
+def test_decline_table_paper_numbers():
+    rates = decline_table({20: 8.29, 14: 9.40, 8: 10.91, 2: 15.56})
+    assert set(rates) == {14, 8, 2}
+    assert {k: round(v, 2) for k, v in rates.items()} == {14: 13.39, 8: 16.06, 2: 42.62}
