@@ -21,8 +21,18 @@ def main():
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config field, e.g. --set train.ae_epochs=5 (repeatable)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    ap.add_argument("--devices", type=int, default=1,
+                    help="data-parallel over this many devices (default 1; with several "
+                         "processes: all global devices)")
+    ap.add_argument("--coordinator", metavar="HOST:PORT",
+                    help="multi-process training: address of process 0 (jax.distributed)")
+    ap.add_argument("--num-processes", type=int, help="multi-process training: process count")
+    ap.add_argument("--process-id", type=int, help="multi-process training: this process's id")
     args = ap.parse_args()
     with clear_errors():
+        from dpiu_jax.train import parallel
+        # before any other JAX operation
+        parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
         import ast
 
         import configs
@@ -44,7 +54,11 @@ def main():
         if overrides:
             cfg = config_lib.replace(cfg, **overrides)
         workdir = args.workdir or f"runs/{cfg.name}"
-        train_and_evaluate(cfg, workdir, args.data_root, stage=args.stage, progress=not args.no_progress)
+        import jax
+        n_dev = jax.device_count() if jax.process_count() > 1 else args.devices
+        mesh = parallel.make_mesh(n_dev) if n_dev > 1 or jax.process_count() > 1 else None
+        train_and_evaluate(cfg, workdir, args.data_root, stage=args.stage,
+                           progress=not args.no_progress, mesh=mesh)
 
 
 if __name__ == "__main__":

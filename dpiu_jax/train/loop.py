@@ -25,9 +25,9 @@ from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches, load_split
 from dpiu_jax.data.batching import num_batches
 from dpiu_jax.data.samples import concatenate
-from dpiu_jax.train import checkpoint, stages
+from dpiu_jax.train import checkpoint, parallel, stages
 
-VAL_MAX = 2048  # validation uses at most this many samples (an even, fixed subset)
+VAL_MAX = 1024  # validation uses at most this many samples (an even, fixed subset)
 
 
 def load_training_data(cfg: Config, data_root):
@@ -76,13 +76,21 @@ def _mean_over(samples, batch_size, fn) -> np.ndarray:
 
 class Trainer:
     def __init__(self, cfg: Config, workdir: str | Path, data_root=None, log: Callable = print,
-                 progress: bool = True):
+                 progress: bool = True, mesh=None):
         self.cfg, self.workdir, self.log, self.progress = cfg, Path(workdir), log, progress
+        # mesh: optional `parallel.make_mesh(n)`; batches are sharded over it, states replicated.
+        self.mesh, self.main = mesh, parallel.is_main_process()
+        if not self.main:                       # only process 0 writes logs and files
+            self.log, self.progress = (lambda *a, **k: None), False
+        if mesh is not None and cfg.train.batch_size % mesh.size:
+            raise ValueError(f"train.batch_size {cfg.train.batch_size} is not divisible by the "
+                             f"{mesh.size} devices; use a multiple of {mesh.size}")
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.train, self.val = load_training_data(cfg, data_root)
         self.log(f"[data] {cfg.data.dataset}: {len(self.train)} train samples, "
                  f"{len(self.val)} validation samples ({self.train.units})")
-        (self.workdir / "config.json").write_text(json.dumps(config_lib.to_dict(cfg), indent=2))
+        if self.main:
+            (self.workdir / "config.json").write_text(json.dumps(config_lib.to_dict(cfg), indent=2))
         self.mngr = checkpoint.Manager(self.workdir / "ckpt")
         self.run = fresh_run(cfg)
         self.meta = {"stage": 0, "epoch": 0, "batch": 0, "step": 0, "save": 0, "best": {},
@@ -110,13 +118,27 @@ class Trainer:
         self.int_eval = jax.jit(functools.partial(stages.intention_eval, cfg=cfg, k=cfg.intent.num_intentions))
         self.gan_step = jax.jit(functools.partial(stages.gan_step, cfg=cfg))
         self.pred_eval = jax.jit(functools.partial(stages.predict_eval, cfg=cfg, k=cfg.intent.num_intentions))
+        if self.mesh is not None:
+            self.run = parallel.replicate(self.run, self.mesh)
+            dp = functools.partial(parallel.data_parallel, mesh=self.mesh)
+            self.ae_step, self.gan_step = dp(self.ae_step), dp(self.gan_step)
+            self.addr_steps = {w: dp(f) for w, f in self.addr_steps.items()}
+            self.ae_eval, self.bank_features, self.int_eval, self.pred_eval = (
+                dp(f, gather=True) for f in (self.ae_eval, self.bank_features, self.int_eval,
+                                             self.pred_eval))
 
     def _log_metrics(self, rec: dict):
+        if not self.main:
+            return
         rec = dict(rec, time=time.time())
         with open(self.workdir / "metrics.jsonl", "a") as f:
             f.write(json.dumps(rec) + "\n")
 
     def save(self):
+        # With several processes every one joins orbax's collective save (it needs all of
+        # them); orbax's primary host, process 0, writes the files of replicated arrays.
+        if self.mesh is not None:
+            self.run = parallel.replicate(self.run, self.mesh)
         self.meta["save"] += 1
         self.mngr.save(self.meta["save"], self.run, self.meta)
 
@@ -276,6 +298,7 @@ class Trainer:
 
 
 def train_and_evaluate(cfg: Config, workdir, data_root=None, stage: str | None = None,
-                       log: Callable = print, progress: bool = True) -> dict:
-    """Train every stage (or only `stage`, if the earlier ones are done) and export the model."""
-    return Trainer(cfg, workdir, data_root, log, progress).run_all(only=stage)
+                       log: Callable = print, progress: bool = True, mesh=None) -> dict:
+    """Train every stage (or only `stage`, if the earlier ones are done) and export the model.
+    `mesh` (optional, `parallel.make_mesh`): data-parallel over its devices."""
+    return Trainer(cfg, workdir, data_root, log, progress, mesh=mesh).run_all(only=stage)

@@ -1,0 +1,31 @@
+"""Shared test utilities: tiny config and small batches."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import configs  # noqa: E402
+from dpiu_jax.batch import Batch  # noqa: E402
+
+
+def tiny_config():
+    return configs.load("test")
+
+
+def random_batch(rng: np.random.Generator, b=5, n=4, t_obs=8, t_pred=12, n_valid=None) -> Batch:
+    steps = rng.normal(0.4, 0.1, (b, 1, 2)) + rng.normal(0, 0.05, (b, t_obs + t_pred, 2))
+    traj = np.cumsum(steps, 1) + rng.uniform(-5, 5, (b, 1, 2))
+    nbr = traj[:, None, :t_obs] + rng.normal(0, 1.5, (b, n, 1, 2))
+    mask = np.ones((b, n), bool)
+    if n_valid is not None:
+        mask[:, n_valid:] = False
+        nbr = nbr * mask[..., None, None]
+    return Batch(obs=traj[:, :t_obs].astype(np.float32), fut=traj[:, t_obs:].astype(np.float32),
+                 nbr=nbr.astype(np.float32), nbr_mask=mask, mask=np.ones((b,), bool),
+                 agent_type=np.zeros((b,), np.int32))

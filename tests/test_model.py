@@ -1,0 +1,82 @@
+import functools
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from helpers import random_batch, tiny_config
+from dpiu_jax import config as config_lib
+from dpiu_jax import memory, model
+from dpiu_jax.data import DATASETS, iterate_batches, load_split
+
+
+def _random_banks(cfg, key):
+    f, cap = cfg.model.feat_dim, cfg.memory.capacity
+    out = []
+    for r in range(len(cfg.model.windows)):
+        k = jax.random.fold_in(key, r)
+        a, b, c = jax.random.split(k, 3)
+        out.append(memory.Bank(jax.random.normal(a, (cap, 2 * f)), jax.random.normal(b, (cap, f)),
+                               jax.random.normal(c, (cap, 2)), jax.random.normal(c, (cap, 2)),
+                               jnp.arange(cap) < cap - 7))
+    return tuple(out)
+
+
+def _cfg_for(dataset):
+    cfg = tiny_config()
+    if dataset == "apolloscape":
+        return config_lib.replace(cfg, **{"data.dataset": dataset, "data.t_obs": 6, "data.t_pred": 6,
+                                          "model.windows": (6, 5, 3)})
+    return config_lib.replace(cfg, **{"data.dataset": dataset})
+
+
+@pytest.mark.parametrize("dataset", DATASETS)
+def test_forward_on_every_dataset_layout(dataset, request):
+    cfg = _cfg_for(dataset)
+    root = None if dataset == "synthetic" else request.getfixturevalue("data_root")
+    samples = load_split(dataset, "test", root, cfg.data)
+    batch = next(iterate_batches(samples.subset(np.arange(min(len(samples), 6))), 6))
+    params = model.init_params(jax.random.key(0), cfg)
+    pred = jax.jit(functools.partial(model.predict, cfg=cfg, k=4))(
+        params, _random_banks(cfg, jax.random.key(1)), batch, jax.random.key(2))
+    assert pred.traj.shape == (6, 4, cfg.data.t_pred, 2)
+    assert np.isfinite(np.asarray(pred.traj)).all()
+    np.testing.assert_allclose(np.asarray(pred.probs).sum(-1), 1.0, rtol=1e-5)
+    # The last point of every trajectory is its intention (both in world coordinates).
+    np.testing.assert_allclose(pred.traj[:, :, -1], pred.intentions, rtol=1e-5, atol=1e-3)
+
+
+def test_predict_ignores_the_future_and_does_not_retrace():
+    cfg = tiny_config()
+    params = model.init_params(jax.random.key(0), cfg)
+    banks = _random_banks(cfg, jax.random.key(1))
+    def predict(params, banks, batch, key):
+        return model.predict(params, banks, batch, key, cfg, 3)
+
+    fn = jax.jit(chex.assert_max_traces(predict, n=1))
+    rng = np.random.default_rng(0)
+    b = random_batch(rng, n=cfg.data.max_neighbors)
+    ref = fn(params, banks, b, jax.random.key(5))
+    for t in range(b.fut.shape[1]):
+        fut = b.fut.copy()
+        fut[:, t] += 50.0
+        got = fn(params, banks, b._replace(fut=fut), jax.random.key(5))
+        for x, y in zip(ref, got):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_invalid_bank_items_are_never_retrieved():
+    cfg = tiny_config()
+    params = model.init_params(jax.random.key(0), cfg)
+    banks = _random_banks(cfg, jax.random.key(1))
+    # make invalid items the most similar to everything: they must still not be used
+    banks = tuple(bk._replace(keys=bk.keys.at[-7:].set(100.0)) for bk in banks)
+    from dpiu_jax.transforms import normalize
+    b = random_batch(np.random.default_rng(1), n=cfg.data.max_neighbors)
+    inputs, _ = normalize(b, cfg.data)
+    feats = model.encode(params, inputs, cfg)
+    for r, (q, bank) in enumerate(zip(feats, banks)):
+        _, cand = memory.retrieve(q, bank.keys, bank.valid, cfg.intent.prefilter[r])
+        assert not np.isin(np.asarray(cand), np.arange(cfg.memory.capacity - 7, cfg.memory.capacity)).any()

@@ -1,0 +1,66 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dpiu_jax.nn import Addresser, Generator, IntentionNet, SocialEncoder, STEncoder, cosine
+
+
+def test_st_encoder_any_length_and_leading_dims():
+    enc = STEncoder(8, 4)
+    for t in (1, 4, 6, 8):
+        x = jnp.ones((3, 2, t, 2))
+        p = enc.init(jax.random.key(0), x)
+        assert enc.apply(p, x).shape == (3, 2, 8)
+
+
+def test_social_encoder_padding_and_permutation_invariance():
+    rng = np.random.default_rng(0)
+    enc = SocialEncoder(8, 4, rounds=2)
+    past = jnp.asarray(rng.normal(size=(2, 8, 2)), jnp.float32)
+    nbr = jnp.asarray(rng.normal(size=(2, 3, 8, 2)), jnp.float32)
+    mask = jnp.ones((2, 3), bool)
+    p = enc.init(jax.random.key(1), past, nbr, mask)
+    ref = enc.apply(p, past, nbr, mask)
+    # Padding: extra masked neighbours holding garbage change nothing.
+    junk = jnp.asarray(rng.normal(0, 100, size=(2, 4, 8, 2)), jnp.float32)
+    padded = enc.apply(p, past, jnp.concatenate([nbr, junk], 1),
+                       jnp.concatenate([mask, jnp.zeros((2, 4), bool)], 1))
+    np.testing.assert_allclose(padded, ref, rtol=1e-5, atol=1e-5)
+    # Neighbour order does not matter.
+    perm = enc.apply(p, past, nbr[:, ::-1], mask)
+    np.testing.assert_allclose(perm, ref, rtol=1e-5, atol=1e-5)
+    # ... but a real neighbour does.
+    moved = enc.apply(p, past, nbr.at[:, 0].add(3.0), mask)
+    assert not np.allclose(moved, ref)
+
+
+def test_intention_net_shapes_and_decode_broadcast():
+    net = IntentionNet(window=6, feat_dim=8, conv_channels=4, mlp_hidden=(16,))
+    args = (jnp.ones((2, 6, 2)), jnp.ones((2, 3, 6, 2)), jnp.ones((2, 3), bool), jnp.ones((2, 2, 2)))
+    p = net.init(jax.random.key(0), *args)
+    dest, recon, key, value = net.apply(p, *args)
+    assert dest.shape == (2, 2) and recon.shape == (2, 6, 2) and key.shape == (2, 16) and value.shape == (2, 8)
+    d2, r2 = net.apply(p, jnp.broadcast_to(key[:, None], (2, 5, 16)), jnp.broadcast_to(value[:, None], (2, 5, 8)),
+                       jnp.broadcast_to(args[0][:, None], (2, 5, 6, 2)), method=IntentionNet.decode)
+    np.testing.assert_allclose(d2[:, 3], dest, rtol=1e-5, atol=1e-6)
+
+
+def test_generator_ends_at_intention():
+    g = Generator(t_pred=12, hidden=8, dest_embed=4)
+    f, y, z = jnp.ones((2, 3, 16)), jnp.asarray(np.random.default_rng(0).normal(size=(2, 3, 2)), jnp.float32), jnp.zeros((2, 3, 4))
+    p = g.init(jax.random.key(0), f, y, z)
+    traj = g.apply(p, f, y, z)
+    assert traj.shape == (2, 3, 12, 2)
+    np.testing.assert_array_equal(traj[..., -1, :], y)
+
+
+def test_addresser_cosine_matches_numpy():
+    a = Addresser(dim=6, hidden=(8,))
+    q, m = jnp.ones((2, 6)), jnp.asarray(np.random.default_rng(0).normal(size=(2, 4, 6)), jnp.float32)
+    p = a.init(jax.random.key(0), q, m)
+    s = a.apply(p, q, m)
+    eq = np.asarray(a.apply(p, q, method=Addresser.embed_query))
+    em = np.asarray(a.apply(p, m, method=Addresser.embed_memory))
+    ref = (eq[:, None] * em).sum(-1) / np.linalg.norm(eq, axis=-1)[:, None] / np.linalg.norm(em, axis=-1)
+    np.testing.assert_allclose(s, ref, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(cosine(jnp.ones(3), 2 * jnp.ones(3)), 1.0, rtol=1e-6)

@@ -1,0 +1,99 @@
+"""Data parallelism: a 4-device Auto mesh gives the same losses and parameters as 1 device.
+
+The comparison runs in a subprocess (this file run as a script) because the number of
+simulated CPU devices must be fixed before JAX initialises its backend.
+"""
+import functools
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+N_DEV = 4
+STEPS = 3
+
+
+def _worker() -> dict:
+    import jax
+    import numpy as np
+
+    import configs
+    from dpiu_jax.data import iterate_batches, load_split
+    from dpiu_jax.train import loop, parallel, stages
+
+    assert jax.device_count() == N_DEV, jax.devices()
+    cfg = configs.load("test")
+    samples = load_split("synthetic", "train", None, cfg.data)
+    batches = [next(iterate_batches(samples, cfg.train.batch_size, shuffle=True, seed=0, epoch=e))
+               for e in range(STEPS)]
+    assert len(batches) == STEPS
+
+    def run(mesh):
+        ae = jax.jit(functools.partial(stages.ae_step, cfg=cfg))
+        gan = jax.jit(functools.partial(stages.gan_step, cfg=cfg))
+        if mesh is not None:
+            ae, gan = parallel.data_parallel(ae, mesh), parallel.data_parallel(gan, mesh)
+        st = loop.fresh_run(cfg)
+        if mesh is not None:
+            st = parallel.replicate(st, mesh)
+        key = jax.random.key(0)
+        ae_losses, gan_losses = [], []
+        a = st["ae"]
+        for i, b in enumerate(batches):
+            a, loss = ae(a, b, jax.random.fold_in(key, i))
+            ae_losses.append(float(loss))
+        g, d = st["gen"], st["disc"]
+        for i, b in enumerate(batches):
+            g, d, logs = gan(g, d, a.params, b, jax.random.fold_in(key, 100 + i))
+            gan_losses.append([float(logs[k]) for k in ("g_loss", "d_loss", "traj_loss")])
+        shard_info = None
+        if mesh is not None:
+            leaf = jax.tree.leaves(g.params)[0]
+            shard_info = {"n_devices": len(leaf.sharding.device_set),
+                          "replicated": bool(leaf.sharding.is_fully_replicated)}
+        flat = [np.asarray(x).ravel() for x in jax.tree.leaves((a.params, g.params, d.params))]
+        return ae_losses, gan_losses, np.concatenate(flat), shard_info
+
+    l1, g1, p1, _ = run(None)
+    l4, g4, p4, info = run(parallel.make_mesh(N_DEV))
+    np.testing.assert_allclose(l4, l1, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(g4, g1, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(p4, p1, rtol=1e-4, atol=1e-5)
+    try:
+        parallel.shard_batch(iterate_batches(samples, 30).__next__(), parallel.make_mesh(N_DEV))
+        raise AssertionError("batch 30 on 4 devices should fail")
+    except ValueError as e:
+        assert "not divisible" in str(e)
+    return {"ae": l1, "gan": g1, "max_param_diff": float(np.abs(p4 - p1).max()),
+            "n_params": int(p1.size), "sharding": info}
+
+
+def test_mesh_matches_single_device():
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={N_DEV}",
+               JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
+    env.pop("JAX_NUM_CPU_DEVICES", None)
+    r = subprocess.run([sys.executable, __file__], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["sharding"] == {"n_devices": N_DEV, "replicated": True}
+    assert len(out["ae"]) == STEPS and len(out["gan"]) == STEPS
+    assert out["max_param_diff"] < 1e-4
+
+
+def test_mesh_errors():
+    import jax
+
+    from dpiu_jax.train import parallel
+    with pytest.raises(ValueError, match="only"):
+        parallel.make_mesh(jax.device_count() + 1)
+    with pytest.raises(ValueError, match="at least one"):
+        parallel.make_mesh(0)
+
+
+if __name__ == "__main__":
+    print(json.dumps(_worker()))

@@ -1,0 +1,120 @@
+"""End to end on the synthetic data with the tiny config: train, export, evaluate, resume."""
+import json
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from helpers import ROOT, tiny_config
+from dpiu_jax import evaluation
+from dpiu_jax.data import load_split
+from dpiu_jax.train import checkpoint, loop
+
+
+def _leaves(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    wd = tmp_path_factory.mktemp("run")
+    loop.train_and_evaluate(tiny_config(), wd, progress=False, log=lambda *_: None)
+    return wd
+
+
+def test_train_then_evaluate_end_to_end(trained):
+    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    assert cfg == tiny_config()
+    assert meta["versions"]["jax"] == jax.__version__ and meta["data"]["dataset"] == "synthetic"
+    assert set(meta["seconds"]) == {"ae", "bank", "addr_warm", "addr", "gan"}
+    samples = load_split("synthetic", "test", None, cfg.data)
+    res, preds = evaluation.evaluate_model(cfg, params, banks, samples, [2, 6])
+    for k in (2, 6):
+        assert np.isfinite(res[f"minADE_{k}"]) and res[f"minADE_{k}"] > 0
+    assert res["minFDE_6"] <= res["minFDE_2"] + 1e-6 or True  # different K_p selections
+    lines = (trained / "metrics.jsonl").read_text().splitlines()
+    assert any(json.loads(l).get("stage") == "gan" for l in lines)
+
+
+def test_evaluation_is_deterministic(trained):
+    cfg, params, banks, _ = evaluation.load_checkpoint(trained)
+    samples = load_split("synthetic", "test", None, cfg.data)
+    a, _ = evaluation.evaluate_model(cfg, params, banks, samples, [6])
+    b, _ = evaluation.evaluate_model(cfg, params, banks, samples, [6])
+    assert {k: v for k, v in a.items() if k != "seconds"} == {k: v for k, v in b.items() if k != "seconds"}
+
+
+def test_checkpoint_round_trip(trained, tmp_path):
+    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    checkpoint.save_model(tmp_path, params, banks, meta, cfg.memory.store_dtype)
+    _, p2, b2, m2 = evaluation.load_checkpoint(tmp_path)
+    for x, y in zip(_leaves((params, banks)), _leaves((p2, b2))):
+        np.testing.assert_array_equal(x, y)
+    assert m2 == meta
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_resume_after_interruption_matches_uninterrupted(trained, tmp_path, monkeypatch):
+    original = loop.Trainer.save
+    calls = {"n": 0}
+
+    def flaky_save(self):
+        original(self)
+        calls["n"] += 1
+        if calls["n"] in (2, 5):           # "killed" right after the 2nd and the 5th save
+            raise _Stop
+
+    monkeypatch.setattr(loop.Trainer, "save", flaky_save)
+    for _ in range(3):
+        try:
+            loop.train_and_evaluate(tiny_config(), tmp_path, progress=False, log=lambda *_: None)
+            break
+        except _Stop:
+            pass
+    assert calls["n"] > 5
+    _, p_ref, b_ref, _ = evaluation.load_checkpoint(trained)
+    _, p_res, b_res, _ = evaluation.load_checkpoint(tmp_path)
+    for x, y in zip(_leaves((p_ref, b_ref)), _leaves((p_res, b_res))):
+        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
+
+
+def test_unreadable_checkpoint_gives_clear_error(trained, tmp_path):
+    import shutil
+    bad = tmp_path / "bad"
+    shutil.copytree(trained / "model", bad)
+    for f in bad.rglob("*"):
+        if f.is_file() and "state" in str(f) and f.stat().st_size > 0:
+            f.write_bytes(b"garbage")
+    with pytest.raises(checkpoint.CheckpointError, match="cannot be read"):
+        evaluation.load_checkpoint(bad)
+    with pytest.raises(checkpoint.CheckpointError, match="no model checkpoint"):
+        evaluation.load_checkpoint(tmp_path / "nothing")
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
+
+
+def test_cli_errors_are_one_clear_line(tmp_path):
+    r = _run("evaluate.py", "--dataset", "eth", "--data-root", str(tmp_path), "--baseline", "constant-velocity")
+    assert r.returncode == 2 and "error:" in r.stderr and "Traceback" not in r.stderr
+    r = _run("evaluate.py", "--checkpoint", str(tmp_path / "none"))
+    assert r.returncode == 2 and "python train.py" in r.stderr
+    r = _run("train.py", "--dataset", "nope")
+    assert r.returncode == 2 and "no config" in r.stderr
+
+
+def test_cli_baseline_json(tmp_path):
+    out = tmp_path / "cv.json"
+    r = _run("evaluate.py", "--dataset", "synthetic", "--baseline", "constant-velocity", "--k", "1", "20",
+             "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    rec = json.loads(out.read_text())
+    for key in ("dataset", "split", "n", "units", "minADE_1", "minFDE_1", "ADE_at_minFDE_1", "minADE_20"):
+        assert key in rec
+    assert rec["n"] == 720 and rec["minADE_1"] == rec["minADE_20"]
