@@ -15,8 +15,8 @@ install-test: $(BIN)/python
 	$(BIN)/pip install -q -e ".[test]"
 
 demo: install
-	$(BIN)/python train.py --workdir runs/demo
-	$(BIN)/python evaluate.py --checkpoint runs/demo --k 20
+	$(BIN)/python train.py
+	$(BIN)/python evaluate.py --k 20
 
 test: install-test
 	$(BIN)/python -m pytest tests

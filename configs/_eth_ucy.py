@@ -21,7 +21,7 @@ def eth_ucy_config(scene: str) -> Config:
         memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=8192),
         intent=IntentConfig(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
                             kde_bandwidth=0.3, literal_bandwidth=0.05),
-        train=TrainConfig(seed=1, batch_size=256, ae_epochs=3, addr_warm_epochs=1, addr_epochs=1,
-                          gan_epochs=2, addr_label_thresh=1.0, dest_noise=0.05,
+        train=TrainConfig(seed=1, batch_size=256, ae_epochs=6, addr_warm_epochs=1, addr_epochs=2,
+                          gan_epochs=3, addr_label_thresh=1.0, dest_noise=0.05,
                           ckpt_every_steps=200),
     )

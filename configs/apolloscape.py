@@ -11,7 +11,7 @@ def get_config():
         memory=MemoryConfig(theta_his=1.0, theta_des=1.0, capacity=8192),
         intent=IntentConfig(num_retrieved=(240, 300, 360), prefilter=(300, 375, 450),
                             kde_bandwidth=1.0, literal_bandwidth=0.05),
-        train=TrainConfig(seed=0, batch_size=256, ae_epochs=4, addr_warm_epochs=1, addr_epochs=1,
-                          gan_epochs=2, addr_label_thresh=2.0, dest_noise=0.1,
+        train=TrainConfig(seed=0, batch_size=256, ae_epochs=8, addr_warm_epochs=1, addr_epochs=2,
+                          gan_epochs=3, addr_label_thresh=2.0, dest_noise=0.1,
                           ckpt_every_steps=200),
     )

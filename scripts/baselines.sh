@@ -11,5 +11,5 @@ for d in eth hotel univ zara1 zara2 sdd apolloscape; do
   "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --baseline constant-velocity --k 1 \
       --json "$OUT/cv_$d.json" | tee -a "$OUT/cv.txt"
 done
-"$PY" scripts/tables.py baselines > "$OUT/cv.md"
-cat "$OUT/cv.md"
+"$PY" scripts/tables.py > "$OUT/tables.md"
+

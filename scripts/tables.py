@@ -1,13 +1,23 @@
-"""Render markdown tables from the committed JSON results (nothing is typed in by hand).
+"""Render the README's result tables from the committed JSON under results/ (nothing is
+typed in by hand) and write them between the README's markers.
 
-  python scripts/tables.py baselines      # results/baselines/cv_*.json
-  python scripts/tables.py models         # results/models/*.json
+  python scripts/tables.py            # print every table
+  python scripts/tables.py --readme   # rewrite the <!-- table:NAME --> blocks of README.md
 """
 import json
+import re
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 DATASETS = ["eth", "hotel", "univ", "zara1", "zara2", "sdd", "apolloscape"]
+ETH = DATASETS[:5]
+PAPER = {  # DPIU paper Tables I-III (K = 20): (ADE, FDE); SDD ADE is FDE-selected, in pixels
+    "eth": (0.36, 0.58), "hotel": (0.09, 0.14), "univ": (0.21, 0.41), "zara1": (0.15, 0.30),
+    "zara2": (0.14, 0.21), "sdd": (8.29, 12.12), "apolloscape": (0.53, 0.91)}
+MEMONET = {"eth": (0.40, 0.61), "hotel": (0.11, 0.17), "univ": (0.24, 0.43), "zara1": (0.18, 0.32),
+           "zara2": (0.14, 0.24), "sdd": (8.56, 12.66)}
 
 
 def load(pattern):
@@ -18,34 +28,156 @@ def load(pattern):
     return out
 
 
-def table(records, k):
-    rows = [f"| dataset | n | units | minADE_{k} | minFDE_{k} | ADE_at_minFDE_{k} |",
-            "|---|---:|---|---:|---:|---:|"]
-    eth = []
+def headline(r, k=20):
+    """The protocol of each benchmark: SDD ADE is FDE-selected (method-notes A12)."""
+    ade = r[f"ADE_at_minFDE_{k}"] if r["dataset"] == "sdd" else r[f"minADE_{k}"]
+    return ade, r[f"minFDE_{k}"]
+
+
+def cv_table():
+    recs = load("baselines/cv_*.json")
+    rows = ["| dataset | test samples | units | ADE (K=1) | FDE (K=1) |", "|---|---:|---|---:|---:|"]
     for d in DATASETS:
-        if d not in records:
-            continue
-        r = records[d]
-        rows.append(f"| {d} | {r['n']} | {r['units']} | {r[f'minADE_{k}']:.3f} | "
-                    f"{r[f'minFDE_{k}']:.3f} | {r[f'ADE_at_minFDE_{k}']:.3f} |")
-        if d in DATASETS[:5]:
-            eth.append(r)
-    if len(eth) == 5:
-        avg = lambda key: sum(r[key] for r in eth) / 5
-        rows.append(f"| ETH-UCY average | | m | {avg(f'minADE_{k}'):.3f} | {avg(f'minFDE_{k}'):.3f} | "
-                    f"{avg(f'ADE_at_minFDE_{k}'):.3f} |")
+        if d in recs:
+            r = recs[d]
+            rows.append(f"| {d} | {r['n']} | {r['units']} | {r['minADE_1']:.3f} | {r['minFDE_1']:.3f} |")
+    if all(d in recs for d in ETH):
+        rows.append(f"| ETH-UCY average | | m | {sum(recs[d]['minADE_1'] for d in ETH) / 5:.3f} | "
+                    f"{sum(recs[d]['minFDE_1'] for d in ETH) / 5:.3f} |")
     return "\n".join(rows)
 
 
+def model_table():
+    recs, cv = load("models/*.json"), load("baselines/cv_*.json")
+    rows = ["| dataset | units | ADE_20 | FDE_20 | minADE_20 | DPIU paper | MemoNet (must reach) | vs constant velocity (ADE / FDE) | eval s | train s |",
+            "|---|---|---:|---:|---:|---|---|---|---:|---:|"]
+    for d in DATASETS:
+        if d not in recs:
+            rows.append(f"| {d} | | not trained yet | | | {PAPER[d][0]}/{PAPER[d][1]} | {'/'.join(map(str, MEMONET.get(d, ('-', '-'))))} | | | |")
+            continue
+        r = recs[d]
+        a, f = headline(r)
+        c = cv.get(d)
+        rel = f"{100 * (a / c['minADE_1'] - 1):+.0f}% / {100 * (f / c['minFDE_1'] - 1):+.0f}%" if c else ""
+        tsec = sum((r.get("trained_seconds") or {}).values())
+        rows.append(f"| {d} | {r['units']} | {a:.3f} | {f:.3f} | {r['minADE_20']:.3f} | {PAPER[d][0]}/{PAPER[d][1]} | "
+                    f"{'/'.join(map(str, MEMONET.get(d, ('-', '-'))))} | {rel} | {r['seconds']:.1f} | {tsec:.0f} |")
+    if all(d in recs for d in ETH):
+        a = sum(headline(recs[d])[0] for d in ETH) / 5
+        f = sum(headline(recs[d])[1] for d in ETH) / 5
+        rows.append(f"| ETH-UCY average | m | {a:.3f} | {f:.3f} | | 0.18/0.32 | 0.21/0.35 | | | |")
+    return "\n".join(rows)
+
+
+def k_table():
+    from dpiu_jax.metrics import decline_table
+    p = Path("results/paper/sdd_k.json")
+    if not p.exists():
+        return "(not generated yet: run scripts/paper_tables.sh)"
+    r = json.loads(p.read_text())
+    ks = sorted(r["ks"], reverse=True)
+    ade = {k: r[f"ADE_at_minFDE_{k}"] for k in ks}
+    fde = {k: r[f"minFDE_{k}"] for k in ks}
+    da, df = decline_table(ade), decline_table(fde)
+    paper = {20: (8.29, 12.13, None, None), 14: (9.40, 14.94, 13.39, 23.17), 8: (10.91, 18.82, 16.06, 25.97),
+             2: (15.56, 29.94, 42.62, 59.09)}
+    rows = ["| K | ADE (px) | ADE% | FDE (px) | FDE% | paper ADE (ADE%) | paper FDE (FDE%) |", "|---:|---:|---:|---:|---:|---|---|"]
+    for k in ks:
+        pa = paper.get(k)
+        pad = f"{pa[0]}" + (f" ({pa[2]}%)" if pa and pa[2] else "") if pa else ""
+        pfd = f"{pa[1]}" + (f" ({pa[3]}%)" if pa and pa[3] else "") if pa else ""
+        rows.append(f"| {k} | {ade[k]:.2f} | {'' if k not in da else f'{da[k]:.2f}%'} | {fde[k]:.2f} | "
+                    f"{'' if k not in df else f'{df[k]:.2f}%'} | {pad} | {pfd} |")
+    return "\n".join(rows)
+
+
+def ablation_table():
+    rows = ["| variant | SDD ADE (px) | SDD FDE (px) | ETH-UCY avg ADE (m) | ETH-UCY avg FDE (m) |", "|---|---:|---:|---:|---:|"]
+    names = [("full", "full DPIU"), ("no_multiscale", "without multiscale"), ("no_inclination", "without inclination"),
+             ("no_dropout", "without coarse-intention dropout"), ("no_prior", "without KDE prior (eq. 17-21)")]
+    any_ = False
+    for key, label in names:
+        cells = []
+        for d in ("sdd", "eth_ucy"):
+            if d == "sdd":
+                p = Path(f"results/paper/ablation_{key}_sdd.json")
+                if p.exists():
+                    r = json.loads(p.read_text())
+                    a, f = headline(r)
+                    cells += [f"{a:.2f}", f"{f:.2f}"]
+                    any_ = True
+                else:
+                    cells += ["", ""]
+            else:
+                ps = [Path(f"results/paper/ablation_{key}_{e}.json") for e in ETH]
+                if all(p.exists() for p in ps):
+                    rs = [json.loads(p.read_text()) for p in ps]
+                    cells += [f"{sum(x['minADE_20'] for x in rs) / 5:.3f}", f"{sum(x['minFDE_20'] for x in rs) / 5:.3f}"]
+                else:
+                    cells += ["", ""]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(rows) if any_ else "(not generated yet: run scripts/paper_tables.sh)"
+
+
+def seeds_table():
+    import statistics
+    rows = ["| dataset | eval keys | ADE_20 mean ± std | FDE_20 mean ± std |", "|---|---:|---|---|"]
+    found = False
+    for d in DATASETS:
+        ps = sorted(Path("results/paper").glob(f"seed_*_{d}.json"))
+        if not ps:
+            continue
+        found = True
+        rs = [json.loads(p.read_text()) for p in ps]
+        a = [headline(r)[0] for r in rs]
+        f = [headline(r)[1] for r in rs]
+        sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
+        rows.append(f"| {d} | {len(rs)} | {statistics.mean(a):.3f} ± {sd(a):.3f} | {statistics.mean(f):.3f} ± {sd(f):.3f} |")
+    return "\n".join(rows) if found else "(not generated yet: run scripts/paper_tables.sh)"
+
+
+def bench_table():
+    p = Path("results/bench_sdd.json")
+    if not p.exists():
+        return "(not generated yet: run make bench)"
+    b = json.loads(p.read_text())
+    rows = ["| measure | value | target |", "|---|---:|---|"]
+    rows.append(f"| batch-1 latency, median / p90 (ms) | {b['latency_ms_batch1_median']:.1f} / {b['latency_ms_batch1_p90']:.1f} | ≤ 6.5 (median) |")
+    rows.append(f"| SDD test set, K = 20 (s) | {b['testset_seconds']:.2f} | ≤ 3 |")
+    rows.append(f"| agents per second | {b['agents_per_second']:.0f} | |")
+    comp = b["compile_seconds"]
+    if isinstance(comp, dict):
+        comp = max(comp.values())
+    rows.append(f"| compilation, slowest function (s) | {comp:.1f} | ≤ 60 |")
+    for name, v in (b.get("stages") or {}).items():
+        ms = v.get("ms_per_batch") if isinstance(v, dict) else v
+        bs = v.get("batch_size", "") if isinstance(v, dict) else ""
+        if isinstance(ms, (int, float)):
+            rows.append(f"| stage {name} (ms per batch of {bs}) | {ms:.1f} | |")
+    for name, v in (b.get("train_samples_per_second") or {}).items():
+        rows.append(f"| training {name} (samples/s) | {v:.0f} | |")
+    for r in b.get("retrieval", []):
+        rows.append(f"| retrieval, bank {r['bank']:.0e}, 4096 queries (s / peak MB) | {r['seconds']:.2f} / {r['peak_mb']:.0f} | ≤ 2048 MB at 1e6 |")
+    rows.append(f"| FLOPs per agent / peak FLOP/s | {b['flops_per_agent']:.3g} / {b['peak_flops']:.3g} | |")
+    return "\n".join(rows)
+
+
+TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
+          "seeds": seeds_table, "bench": bench_table}
+
+
 def main():
-    what = sys.argv[1] if len(sys.argv) > 1 else "baselines"
-    if what == "baselines":
-        print(table(load("baselines/cv_*.json"), 1))
-    elif what == "models":
-        k = int(sys.argv[2]) if len(sys.argv) > 2 else 20
-        print(table(load("models/*.json"), k))
+    if "--readme" in sys.argv:
+        readme = Path("README.md")
+        text = readme.read_text()
+        for name, fn in TABLES.items():
+            pat = re.compile(rf"(<!-- table:{name} -->)\n.*?(<!-- /table:{name} -->)", re.S)
+            table = fn()
+            text = pat.sub(lambda m: m.group(1) + "\n" + table + "\n" + m.group(2), text)
+        readme.write_text(text)
     else:
-        raise SystemExit(f"unknown table {what!r}")
+        for name, fn in TABLES.items():
+            print(f"## {name}\n{fn()}\n")
 
 
 if __name__ == "__main__":
