@@ -63,6 +63,9 @@ def merge_coarse(y: jax.Array, s: jax.Array, valid: jax.Array, eps: float):
     representative iff no earlier representative lies within eps) and every other item is
     merged into its first representative within eps.
 
+    Cost: ``eps == 0`` groups by one stable sort, O(N log N) (see `_first_duplicate`);
+    ``eps > 0`` builds an [N, N] neighbour matrix and resolves it sequentially, O(N^2).
+
     Args:
       y: [N, 2]; s: [N]; valid: [N] bool; eps: static float >= 0.
 
@@ -70,21 +73,44 @@ def merge_coarse(y: jax.Array, s: jax.Array, valid: jax.Array, eps: float):
       scores [N] (summed on representatives, 0 elsewhere), valid [N] bool (representatives).
     """
     n = y.shape[0]
-    d2 = jnp.sum((y[:, None, :] - y[None, :, :]) ** 2, axis=-1)
-    near = (d2 <= eps * eps) & valid[:, None] & valid[None, :]            # [N, N]
-    order = jnp.arange(n)
+    order = jnp.arange(n, dtype=jnp.int32)
+    contrib = jnp.where(valid, s, 0.0)
     if eps == 0.0:
-        rep_of = jnp.argmax(near, axis=1)          # first valid item with equal coordinates
+        rep_of = _first_duplicate(y, valid)
         is_rep = valid & (rep_of == order)
     else:
+        d2 = jnp.sum((y[:, None, :] - y[None, :, :]) ** 2, axis=-1)
+        near = (d2 <= eps * eps) & valid[:, None] & valid[None, :]        # [N, N]
+
         def body(i, is_rep):
             red = jnp.any(near[i] & is_rep & (order < i))
             return is_rep.at[i].set(valid[i] & ~red)
         is_rep = jax.lax.fori_loop(0, n, body, jnp.zeros((n,), bool))
         rep_of = jnp.argmax(near & is_rep[None, :], axis=1)
-    contrib = jnp.where(valid, s, 0.0)
     summed = jnp.zeros((n,), s.dtype).at[rep_of].add(contrib)
     return jnp.where(is_rep, summed, 0.0), is_rep
+
+
+def _first_duplicate(y: jax.Array, valid: jax.Array) -> jax.Array:
+    """For every item the lowest index of a valid item with identical coordinates, found by
+    one stable O(N log N) sort instead of an [N, N] comparison. [N, 2], [N] -> [N] int32.
+
+    Matches ``argmax((d2 == 0) & valid_i & valid_j, axis=1)`` exactly: items that are
+    invalid or have a non-finite coordinate (whose d2 is NaN, never 0) map to 0."""
+    n = y.shape[0]
+    order = jnp.arange(n, dtype=jnp.int32)
+    ok = valid & jnp.all(jnp.isfinite(y), axis=-1)
+    x0 = jnp.where(ok, y[:, 0], jnp.inf)          # non-ok items sort last, apart from ok ones
+    x1 = jnp.where(ok, y[:, 1], jnp.inf)
+    # Stable lexicographic sort by (x, y): each run of equal coordinates starts with its
+    # lowest original index (the sort treats -0.0 == 0.0, as the distance test does).
+    xs, ys, idx = jax.lax.sort((x0, x1, order), num_keys=2, is_stable=True)
+    new_run = jnp.concatenate([jnp.ones((1,), bool),
+                               (xs[1:] != xs[:-1]) | (ys[1:] != ys[:-1])])
+    start = jax.lax.cummax(jnp.where(new_run, order, 0))                 # run start position
+    rep_sorted = idx[start]
+    rep_of = jnp.zeros((n,), jnp.int32).at[idx].set(rep_sorted, unique_indices=True)
+    return jnp.where(ok, rep_of, 0)
 
 
 def _literal_prior(y_int: jax.Array, centers: jax.Array, scores: jax.Array,

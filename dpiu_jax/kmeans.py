@@ -81,6 +81,15 @@ def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
     return centers
 
 
+def _first_argmin(d2: jax.Array, cid: jax.Array) -> jax.Array:
+    """``argmin(d2, axis=0)`` (first index of the minimum; a NaN counts as the minimum) as
+    two plain reductions, which XLA CPU runs much faster than its variadic arg-reduction.
+    d2: [C, N]; cid: [C, 1] int32 = arange(C) -> [N] int32."""
+    dmin = jnp.min(d2, axis=0, keepdims=True)                # NaN-propagating
+    hit = (d2 == dmin) | jnp.isnan(d2)
+    return jnp.min(jnp.where(hit, cid, d2.shape[0]), axis=0)
+
+
 @functools.partial(jax.jit, static_argnames=("num_iters",))
 def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
           num_iters: int) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -100,22 +109,31 @@ def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
     points = jnp.asarray(points)
     weights = jnp.asarray(weights, points.dtype)
     num_clusters = init_centers.shape[0]
+    # Coordinates as [N] rows and distances as [C, N] tiles: element-wise ops and reductions
+    # over the long N axis, which XLA CPU fuses far better than [N, C, 2] differences and an
+    # [N, C] one-hot matmul. The distances are the same floats as `_sq_dists`.
+    px, py = points[:, 0], points[:, 1]
+    cid = jnp.arange(num_clusters, dtype=jnp.int32)[:, None]                 # [C, 1]
 
     def assign(centers):
-        a = jnp.argmin(_sq_dists(points, centers), axis=1).astype(jnp.int32)
-        onehot = jax.nn.one_hot(a, num_clusters, dtype=points.dtype) * weights[:, None]
-        return a, onehot
+        dx = px[None, :] - centers[:, 0:1]
+        dy = py[None, :] - centers[:, 1:2]
+        d2 = dx * dx + dy * dy                                               # [C, N]
+        a = _first_argmin(d2, cid)                                           # [N]
+        w_in = jnp.where(a[None, :] == cid, weights[None, :], 0.0)           # [C, N]
+        return a, w_in
 
     def body(_, centers):
-        _, onehot = assign(centers)
-        mass = jnp.sum(onehot, axis=0)
-        sums = onehot.T @ points
+        _, w_in = assign(centers)
+        mass = jnp.sum(w_in, axis=1)
+        sums = jnp.stack([jnp.sum(w_in * px[None, :], axis=1),
+                          jnp.sum(w_in * py[None, :], axis=1)], axis=-1)     # [C, 2]
         safe = jnp.where(mass > 0, mass, 1.0)
         return jnp.where(mass[:, None] > 0, sums / safe[:, None], centers)
 
     centers = jax.lax.fori_loop(0, num_iters, body, jnp.asarray(init_centers, points.dtype))
-    assignment, onehot = assign(centers)
-    return centers, assignment, jnp.sum(onehot, axis=0)
+    assignment, w_in = assign(centers)
+    return centers, assignment, jnp.sum(w_in, axis=1)
 
 
 @functools.partial(jax.jit, static_argnames=("num_clusters", "num_iters"))

@@ -181,7 +181,9 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
     A `lax.scan` over `M // chunk_size` chunks (plus one static remainder chunk when
     `chunk_size` does not divide M; the bank is never copied or padded) carries a running
     top-k, so peak memory is ~``B * (chunk_size + k)`` scores plus one normalised chunk of
-    keys (1M x 64 bank, 4096 queries, chunk 8192: well under 2 GB).
+    keys (1M x 64 bank, 4096 queries, chunk 8192: well under 2 GB). The returned indices
+    are derived from the top-k positions (no [B, k + chunk] index array is built). A bank
+    of at most `chunk_size` items (and k <= M) takes a single matmul + top-k, no scan.
 
     Ties are broken towards the lower bank index. Invalid items are never returned: if
     fewer than k items are valid the tail is padded with ``score = -inf`` and
@@ -201,16 +203,23 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
     n_full, rem = m // cs, m % cs
     neg = jnp.array(-jnp.inf, q.dtype)
 
+    def chunk_sim(kc, vc):
+        sim = q @ _normalize(kc).T                                           # [B, c]
+        return jnp.where(vc[None, :], sim, neg)
+
     def merge(carry, kc, vc, start):
         best_s, best_i = carry
-        sim = q @ _normalize(kc).T                                           # [B, c]
-        sim = jnp.where(vc[None, :], sim, neg)
-        idx = start + jnp.arange(kc.shape[0], dtype=jnp.int32)
-        all_s = jnp.concatenate([best_s, sim], axis=1)
-        all_i = jnp.concatenate([best_i, jnp.broadcast_to(idx, sim.shape)], axis=1)
+        all_s = jnp.concatenate([best_s, chunk_sim(kc, vc)], axis=1)         # [B, k + c]
         top_s, pos = jax.lax.top_k(all_s, k)
-        top_i = jnp.take_along_axis(all_i, pos, axis=1)
+        # Indices from the top-k positions (no [B, k + c] index array): the first k
+        # positions are the running top-k, the rest are chunk rows.
+        from_carry = jnp.take_along_axis(best_i, jnp.minimum(pos, k - 1), axis=1)
+        top_i = jnp.where(pos < k, from_carry, start + (pos - k).astype(jnp.int32))
         return top_s, jnp.where(jnp.isfinite(top_s), top_i, -1)
+
+    if n_full == 1 and rem == 0 and k <= m:  # the whole bank is one chunk: one top-k
+        top_s, pos = jax.lax.top_k(chunk_sim(keys, valid), k)
+        return top_s, jnp.where(jnp.isfinite(top_s), pos.astype(jnp.int32), -1)
 
     carry = (jnp.full((b, k), neg), jnp.full((b, k), -1, jnp.int32))
 

@@ -16,6 +16,7 @@ from dpiu_jax import intent, memory
 from dpiu_jax.batch import Batch
 from dpiu_jax.config import Config
 from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
+from dpiu_jax.nn.intention import decode_dest
 from dpiu_jax.transforms import Inputs, normalize, to_world
 
 
@@ -83,7 +84,9 @@ def address(addr: Addresser, p, q: jax.Array, bank_keys: jax.Array, cand: jax.Ar
 
 
 def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
-    """Eq. 10-11 per scale: raw-cosine prefilter, addresser re-ranking, decoding of the top L^r.
+    """Eq. 10-11 per scale: raw-cosine prefilter, addresser re-ranking, decoding of the top L^r
+    (D_int via `decode_dest`: the same parameters and results as `IntentionNet.decode`, up to
+    float round-off, without materialising [B, L, ...] broadcasts of f_past and the past).
 
     Returns (coarse: tuple of [B, L_r, 2], scores: tuple of [B, L_r], f_past: tuple of [B, 2F]).
     """
@@ -97,13 +100,8 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
         s = jnp.where((cand >= 0) & bank.valid[cand], s, -jnp.inf)
         s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
         idx = jnp.take_along_axis(cand, j, 1)
-        L = ic.num_retrieved[r]
         past = scale_inputs(inputs, net.window).past
-        dest, _ = net.apply(params["ae"][r],
-                            jnp.broadcast_to(q[:, None], (q.shape[0], L, q.shape[-1])),
-                            bank.values[idx],
-                            jnp.broadcast_to(past[:, None], (past.shape[0], L) + past.shape[1:]),
-                            method=IntentionNet.decode)
+        dest = decode_dest(net, params["ae"][r], q, bank.values, idx, past)   # eq. 11
         coarse.append(dest)
         scores.append(s_top)
     return tuple(coarse), tuple(scores), feats

@@ -64,3 +64,30 @@ def test_addresser_cosine_matches_numpy():
     ref = (eq[:, None] * em).sum(-1) / np.linalg.norm(eq, axis=-1)[:, None] / np.linalg.norm(em, axis=-1)
     np.testing.assert_allclose(s, ref, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(cosine(jnp.ones(3), 2 * jnp.ones(3)), 1.0, rtol=1e-6)
+
+
+def test_fused_decode_dest_matches_module_decode():
+    from dpiu_jax.nn import intention
+    rng = np.random.default_rng(1)
+    for two_stage in (True, False):
+        net = IntentionNet(window=5, feat_dim=8, conv_channels=4, mlp_hidden=(16, 12),
+                           two_stage=two_stage)
+        b, l, m = 3, 7, 10
+        args = (jnp.ones((b, 5, 2)), jnp.ones((b, 2, 5, 2)), jnp.ones((b, 2), bool), jnp.ones((b, 2, 2)))
+        p = net.init(jax.random.key(2), *args)
+        key = jnp.asarray(rng.normal(size=(b, 16)), jnp.float32)
+        bank = jnp.asarray(rng.normal(size=(m, 8)), jnp.float32)
+        past = jnp.asarray(rng.normal(size=(b, 5, 2)), jnp.float32)
+        idx = jnp.asarray(rng.integers(-1, m, (b, l)))
+        want, _ = net.apply(p, jnp.broadcast_to(key[:, None], (b, l, 16)), bank[idx],
+                            jnp.broadcast_to(past[:, None], (b, l, 5, 2)), method=IntentionNet.decode)
+        for rows in (1, 4096):                 # several agent chunks / one chunk
+            old, intention.DECODE_ROWS = intention.DECODE_ROWS, rows
+            try:
+                got = jax.jit(lambda p, k, v, i, pa: intention.decode_dest(net, p, k, v, i, pa))(
+                    p, key, bank, idx, past)
+            finally:
+                intention.DECODE_ROWS = old
+            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
+        got = intention.decode_dest(net, p, key[:1], bank, idx[:1, :2], past[:1])   # B*L <= M
+        np.testing.assert_allclose(got, want[:1, :2], rtol=1e-5, atol=1e-5)

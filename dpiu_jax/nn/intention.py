@@ -66,3 +66,124 @@ class IntentionNet(nn.Module):
         value = self.encode_future(fut_tail)
         dest, recon = self.decode(key, value, past)
         return dest, recon, key, value
+
+
+# --------------------------------------------------------------------- fused inference decode
+
+
+def _dense(p, x):
+    return x @ p["kernel"] + p["bias"]
+
+
+def _mlp_tail(p, h):
+    """Layers Dense_1 .. Dense_n of an `MLP` on the activated first hidden layer h."""
+    n = len(p)
+    for i in range(1, n):
+        h = _dense(p[f"Dense_{i}"], h)
+        if i < n - 1:
+            h = jax.nn.relu(h)
+    return h
+
+
+def _gru_last(p, x):
+    """Last state of flax's `nn.RNN(nn.GRUCell(F))` from a zero carry, x: [N, T, C] -> [N, F].
+    Same gate equations as `GRUCell`; the three input projections are one matmul over all
+    steps and the three recurrent ones one matmul per step."""
+    wi = jnp.concatenate([p["ir"]["kernel"], p["iz"]["kernel"], p["in"]["kernel"]], 1)
+    bi = jnp.concatenate([p["ir"]["bias"], p["iz"]["bias"], p["in"]["bias"]])
+    wh = jnp.concatenate([p["hr"]["kernel"], p["hz"]["kernel"], p["hn"]["kernel"]], 1)
+    f = p["hr"]["kernel"].shape[0]
+    xi = x @ wi + bi                                                          # [N, T, 3F]
+    h = None
+    for t in range(x.shape[1]):
+        xr, xz, xn = xi[:, t, :f], xi[:, t, f:2 * f], xi[:, t, 2 * f:]
+        if h is None:                       # zero carry: the recurrent products vanish
+            r, z = jax.nn.sigmoid(xr), jax.nn.sigmoid(xz)
+            n = jnp.tanh(xn + r * p["hn"]["bias"])
+            h = (1.0 - z) * n
+        else:
+            hh = h @ wh
+            r = jax.nn.sigmoid(xr + hh[:, :f])
+            z = jax.nn.sigmoid(xz + hh[:, f:2 * f])
+            n = jnp.tanh(xn + r * (hh[:, 2 * f:] + p["hn"]["bias"]))
+            h = (1.0 - z) * n + z * h
+    return h
+
+
+def decode_dest(net: IntentionNet, variables, key: jax.Array, bank_values: jax.Array,
+                idx: jax.Array, past: jax.Array) -> jax.Array:
+    """Destinations of ``net.decode`` for L bank items per agent, without the broadcasts.
+
+    Equals ``net.apply(variables, key[:, None], bank_values[idx], past[:, None],
+    method=IntentionNet.decode)[0]`` (broadcast to [B, L]) up to float round-off, on the
+    same parameter tree: every first Dense layer of ``[key; value]`` (and of
+    ``[d; f_soc; value]`` in the second stage) is split by rows into a per-agent part
+    (computed once per agent) and a per-item value part (computed once per bank row when
+    ``B * L > M``, else per item), the dest/recon MLPs of a stage share one first-layer
+    matmul, and the residual GRU runs with fused gates. The unused second-stage
+    reconstruction is not computed.
+
+    Args:
+      net: the scale's IntentionNet (static); variables: its parameters {"params": ...}.
+      key: [B, 2F] f_past; bank_values: [M, F]; idx: [B, L] int bank rows (negative
+        indices wrap as in ``bank_values[idx]``); past: [B, T, 2] the scale's window.
+
+    Returns:
+      dest: [B, L, 2].
+    """
+    p = variables["params"]
+    f = net.feat_dim
+    b, l = idx.shape
+    dt = key.dtype
+    idx = jnp.where(idx < 0, idx + bank_values.shape[0], idx)
+    d1 = p["dest_1"]
+    w1v = jnp.concatenate([d1["Dense_0"]["kernel"], p["recon_1"]["Dense_0"]["kernel"]], 1)[2 * f:]
+    wv = [w1v] + ([p["dest_2"]["Dense_0"]["kernel"][2 * f:]] if net.two_stage else [])
+    wv = jnp.concatenate(wv, 1)                                              # [F, 2H (+H)]
+    if b * l > bank_values.shape[0]:        # project the bank once, gather rows per chunk
+        bank_proj = bank_values.astype(dt) @ wv                              # [M, 2H (+H)]
+        item_proj = lambda i: bank_proj[i]
+    else:
+        item_proj = lambda i: bank_values[i].astype(dt) @ wv
+
+    def one(args):                          # one agent; vmapped over a chunk by lax.map
+        k, i, pa = args
+        return _decode_dest_rows(net, p, k[None], item_proj(i)[None], pa[None])[0]
+
+    # Agent chunks of ~DECODE_ROWS items keep the [rows, hidden] intermediates in cache.
+    chunk = max(1, min(b, DECODE_ROWS // max(l, 1)))
+    return jax.lax.map(one, (key, idx, past), batch_size=chunk)
+
+
+DECODE_ROWS = 4096
+
+
+def _decode_dest_rows(net, p, key, vp, past):
+    """`decode_dest` on B agents given the per-item value projections vp [B, L, 2H (+H)]."""
+    f, t = net.feat_dim, net.window
+    b, l = vp.shape[:2]
+    d1, r1 = p["dest_1"], p["recon_1"]
+    hd = d1["Dense_0"]["kernel"].shape[1]                   # first hidden width of each MLP
+    # Stage 1, first layers of dest_1 and recon_1 side by side: z = [key (2F); value (F)].
+    w1 = jnp.concatenate([d1["Dense_0"]["kernel"], r1["Dense_0"]["kernel"]], 1)  # [3F, 2H]
+    b1 = jnp.concatenate([d1["Dense_0"]["bias"], r1["Dense_0"]["bias"]])
+    if net.two_stage:
+        d2 = p["dest_2"]
+        w2 = d2["Dense_0"]["kernel"]                                         # [3F, H]
+    a1 = key @ w1[:2 * f] + b1                                               # [B, 2H]
+    h1 = jax.nn.relu(a1[:, None] + vp[..., :2 * hd])                         # [B, L, 2H]
+    dest = _mlp_tail(d1, h1[..., :hd])
+    if not net.two_stage:
+        return dest
+    recon = _mlp_tail(r1, h1[..., hd:]).reshape(b, l, t, 2)
+
+    # Stage 2: residual encoder over past - recon, then dest_2([d; f_soc; value]).
+    re = p["residual_encoder"]
+    x = (past[:, None] - recon).reshape(b * l, t, 2)
+    c = net.conv_channels
+    x = jax.nn.relu(nn.Conv(c, kernel_size=(3,), padding="SAME").apply(
+        {"params": re["Conv_0"]}, x))
+    d = _gru_last(re["GRUCell_0"], x).reshape(b, l, f)
+    a2 = key[:, f:] @ w2[f:2 * f] + d2["Dense_0"]["bias"]                    # [B, H]
+    h2 = jax.nn.relu(d @ w2[:f] + a2[:, None] + vp[..., 2 * hd:])
+    return dest + _mlp_tail(d2, h2)
