@@ -21,6 +21,8 @@ def main():
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config field, e.g. --set train.ae_epochs=5 (repeatable)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    ap.add_argument("--tensorboard", action="store_true",
+                    help="also write TensorBoard scalars to <workdir>/tensorboard (extra 'tensorboard')")
     ap.add_argument("--devices", type=int, default=1,
                     help="data-parallel over this many devices (default 1; with several "
                          "processes: all global devices)")
@@ -58,7 +60,7 @@ def main():
         n_dev = jax.device_count() if jax.process_count() > 1 else args.devices
         mesh = parallel.make_mesh(n_dev) if n_dev > 1 or jax.process_count() > 1 else None
         train_and_evaluate(cfg, workdir, args.data_root, stage=args.stage,
-                           progress=not args.no_progress, mesh=mesh)
+                           progress=not args.no_progress, mesh=mesh, tensorboard=args.tensorboard)
 
 
 if __name__ == "__main__":

@@ -109,10 +109,12 @@ def ablation_table():
                 else:
                     cells += ["", ""]
             else:
-                ps = [Path(f"results/paper/ablation_{key}_{e}.json") for e in ETH]
-                if all(p.exists() for p in ps):
+                ps = [p for p in (Path(f"results/paper/ablation_{key}_{e}.json") for e in ETH) if p.exists()]
+                if ps:
                     rs = [json.loads(p.read_text()) for p in ps]
-                    cells += [f"{sum(x['minADE_20'] for x in rs) / 5:.3f}", f"{sum(x['minFDE_20'] for x in rs) / 5:.3f}"]
+                    n = len(rs)
+                    tag = "" if n == 5 else f" ({'+'.join(r['dataset'] for r in rs)})"
+                    cells += [f"{sum(x['minADE_20'] for x in rs) / n:.3f}{tag}", f"{sum(x['minFDE_20'] for x in rs) / n:.3f}"]
                 else:
                     cells += ["", ""]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")

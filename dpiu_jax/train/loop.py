@@ -76,8 +76,9 @@ def _mean_over(samples, batch_size, fn) -> np.ndarray:
 
 class Trainer:
     def __init__(self, cfg: Config, workdir: str | Path, data_root=None, log: Callable = print,
-                 progress: bool = True, mesh=None):
+                 progress: bool = True, mesh=None, tensorboard: bool = False):
         self.cfg, self.workdir, self.log, self.progress = cfg, Path(workdir), log, progress
+        self.tb = None
         # mesh: optional `parallel.make_mesh(n)`; batches are sharded over it, states replicated.
         self.mesh, self.main = mesh, parallel.is_main_process()
         if not self.main:                       # only process 0 writes logs and files
@@ -91,6 +92,12 @@ class Trainer:
                  f"{len(self.val)} validation samples ({self.train.units})")
         if self.main:
             (self.workdir / "config.json").write_text(json.dumps(config_lib.to_dict(cfg), indent=2))
+        if tensorboard and self.main:
+            try:
+                from tensorboardX import SummaryWriter
+            except ImportError:
+                raise ValueError("--tensorboard needs tensorboardX: pip install -e '.[tensorboard]'") from None
+            self.tb = SummaryWriter(str(self.workdir / "tensorboard"))
         self.mngr = checkpoint.Manager(self.workdir / "ckpt")
         self.run = fresh_run(cfg)
         self.meta = {"stage": 0, "epoch": 0, "batch": 0, "step": 0, "save": 0, "best": {},
@@ -133,6 +140,11 @@ class Trainer:
         rec = dict(rec, time=time.time())
         with open(self.workdir / "metrics.jsonl", "a") as f:
             f.write(json.dumps(rec) + "\n")
+        if self.tb is not None:
+            for k, v in rec.items():
+                if isinstance(v, float) and k != "time":
+                    self.tb.add_scalar(f"{rec['stage']}/{k}", v, self.meta["step"])
+            self.tb.flush()
 
     def save(self):
         # With several processes every one joins orbax's collective save (it needs all of
@@ -298,7 +310,9 @@ class Trainer:
 
 
 def train_and_evaluate(cfg: Config, workdir, data_root=None, stage: str | None = None,
-                       log: Callable = print, progress: bool = True, mesh=None) -> dict:
+                       log: Callable = print, progress: bool = True, mesh=None,
+                       tensorboard: bool = False) -> dict:
     """Train every stage (or only `stage`, if the earlier ones are done) and export the model.
     `mesh` (optional, `parallel.make_mesh`): data-parallel over its devices."""
-    return Trainer(cfg, workdir, data_root, log, progress, mesh=mesh).run_all(only=stage)
+    return Trainer(cfg, workdir, data_root, log, progress, mesh=mesh,
+                   tensorboard=tensorboard).run_all(only=stage)
