@@ -10,7 +10,10 @@ from dpiu_jax.train.checkpoint import CheckpointError
 
 @contextmanager
 def clear_errors():
-    """Turn expected failures (bad data, bad checkpoint, bad config) into one message and exit 2."""
+    """Turn expected failures (bad data, bad checkpoint, bad config) into one message and exit 2.
+    Also quiets orbax's absl progress warnings, which a user cannot act on."""
+    import logging
+    logging.getLogger("absl").setLevel(logging.ERROR)
     try:
         yield
     except (DataError, CheckpointError, FileNotFoundError, ValueError) as e:
