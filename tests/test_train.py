@@ -33,7 +33,6 @@ def test_train_then_evaluate_end_to_end(trained):
     res, preds = evaluation.evaluate_model(cfg, params, banks, samples, [2, 6])
     for k in (2, 6):
         assert np.isfinite(res[f"minADE_{k}"]) and res[f"minADE_{k}"] > 0
-    assert res["minFDE_6"] <= res["minFDE_2"] + 1e-6 or True  # different K_p selections
     lines = (trained / "metrics.jsonl").read_text().splitlines()
     assert any(json.loads(l).get("stage") == "gan" for l in lines)
 
