@@ -14,7 +14,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import orbax.checkpoint as ocp
 
 
@@ -126,4 +125,4 @@ def read_model_meta(path: str | Path) -> dict:
 
 
 __all__ = ["CheckpointError", "Manager", "versions", "save_model", "load_model", "read_model_meta",
-           "model_dir", "cast_banks", "np"]
+           "model_dir", "cast_banks"]

@@ -64,8 +64,9 @@ def best_params(run: dict) -> dict:
             "disc": run["disc"].params}
 
 
-def _mean_over(samples, batch_size, fn) -> np.ndarray:
-    """Apply a jitted per-row fn over all batches of `samples`; return the per-row values."""
+def _mean_over(samples, batch_size, fn) -> list[np.ndarray]:
+    """Apply a jitted per-row fn (returning one array or a tuple) over all batches of `samples`;
+    return the per-row values of each output, padding rows dropped."""
     out = []
     for i, b in enumerate(iterate_batches(samples, batch_size)):
         vals = fn(b, i)

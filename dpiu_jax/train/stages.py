@@ -16,7 +16,7 @@ from dpiu_jax import memory, metrics, model
 from dpiu_jax.batch import Batch
 from dpiu_jax.config import Config
 from dpiu_jax.nn import Addresser, IntentionNet
-from dpiu_jax.transforms import Inputs, future_to_frame, normalize, random_rotate, to_world
+from dpiu_jax.transforms import Inputs, future_to_frame, normalize, random_rotate
 
 STAGES = ("ae", "bank", "addr_warm", "addr", "gan")
 
@@ -172,4 +172,4 @@ def predict_eval(params, banks, batch: Batch, key, cfg: Config, k: int):
 
 
 __all__ = ["STAGES", "make_state", "ae_step", "ae_eval", "bank_features", "addr_step",
-           "intention_eval", "gan_step", "predict_eval", "to_world"]
+           "intention_eval", "gan_step", "predict_eval"]
