@@ -18,10 +18,10 @@ def eth_ucy_config(scene: str) -> Config:
         data=DataConfig(dataset=scene, t_obs=8, t_pred=12, max_neighbors=8, augment_rotate=False,
                         **SCENE[scene]),
         model=ModelConfig(),
-        memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=8192),
+        memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768),
         intent=IntentConfig(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
                             kde_bandwidth=0.3, literal_bandwidth=0.05),
-        train=TrainConfig(seed=1, batch_size=256, ae_epochs=6, addr_warm_epochs=1, addr_epochs=2,
-                          gan_epochs=3, addr_label_thresh=1.0, dest_noise=0.05,
+        train=TrainConfig(seed=1, batch_size=256, ae_epochs=12, addr_warm_epochs=1, addr_epochs=1,
+                          gan_epochs=3, lr_schedule="cosine", addr_label_thresh=1.0, dest_noise=0.05,
                           ckpt_every_steps=200),
     )

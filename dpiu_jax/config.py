@@ -154,6 +154,8 @@ class TrainConfig:
       batch_size: agents per step.
       ae_epochs, addr_warm_epochs, addr_epochs, gan_epochs: epochs per stage.
       ae_lr, addr_warm_lr, addr_lr, gen_lr, disc_lr: Adam learning rates.
+      lr_schedule: 'constant' (MemoNet) or 'cosine': the autoencoder and cGAN rates decay
+        to 1/20 over their stage.
       clip: global gradient-norm clip.
       addr_label_thresh: distance of the addresser pseudo-label (SDD 80 px, ETH 1 m).
       dest_noise: std of the noise added to the GT endpoint that conditions the generator.
@@ -173,6 +175,7 @@ class TrainConfig:
     addr_lr: float = 1e-4
     gen_lr: float = 1e-3
     disc_lr: float = 1e-3
+    lr_schedule: str = "constant"
     clip: float = 1.0
     addr_label_thresh: float = 80.0
     dest_noise: float = 5.0

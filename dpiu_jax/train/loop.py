@@ -46,15 +46,21 @@ def empty_banks(cfg: Config) -> tuple:
                              jnp.zeros((cap, 2)), jnp.zeros((cap,), bool)) for _ in cfg.model.windows)
 
 
-def fresh_run(cfg: Config) -> dict:
-    """The whole resumable state as one pytree."""
+def fresh_run(cfg: Config, steps_per_epoch: int = 0) -> dict:
+    """The whole resumable state as one pytree. With ``train.lr_schedule == 'cosine'`` the
+    autoencoder and cGAN learning rates decay over their stage (`steps_per_epoch` x epochs)."""
     t = cfg.train
     p = model.init_params(jax.random.key(t.seed), cfg)
+    if t.lr_schedule not in ("constant", "cosine"):
+        raise ValueError(f"train.lr_schedule must be 'constant' or 'cosine', not {t.lr_schedule!r}")
+    cos = t.lr_schedule == "cosine"
+    ae_steps = steps_per_epoch * t.ae_epochs if cos else 0
+    gan_steps = steps_per_epoch * t.gan_epochs if cos else 0
     return {
-        "ae": stages.make_state(p["ae"], t.ae_lr, t.clip), "ae_best": p["ae"],
+        "ae": stages.make_state(p["ae"], t.ae_lr, t.clip, ae_steps), "ae_best": p["ae"],
         "addr": stages.make_state(p["addr"], t.addr_warm_lr, t.clip), "addr_best": p["addr"],
-        "gen": stages.make_state(p["gen"], t.gen_lr, t.clip), "gen_best": p["gen"],
-        "disc": stages.make_state(p["disc"], t.disc_lr, t.clip),
+        "gen": stages.make_state(p["gen"], t.gen_lr, t.clip, gan_steps), "gen_best": p["gen"],
+        "disc": stages.make_state(p["disc"], t.disc_lr, t.clip, gan_steps),
         "banks": empty_banks(cfg),
     }
 
@@ -100,7 +106,7 @@ class Trainer:
                 raise ValueError("--tensorboard needs tensorboardX: pip install -e '.[tensorboard]'") from None
             self.tb = SummaryWriter(str(self.workdir / "tensorboard"))
         self.mngr = checkpoint.Manager(self.workdir / "ckpt")
-        self.run = fresh_run(cfg)
+        self.run = fresh_run(cfg, num_batches(len(self.train), cfg.train.batch_size))
         self.meta = {"stage": 0, "epoch": 0, "batch": 0, "step": 0, "save": 0, "best": {},
                      "seconds": {}, "config": config_lib.to_dict(cfg),
                      "versions": checkpoint.versions(), "data": self.train.identity}

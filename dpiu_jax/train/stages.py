@@ -21,7 +21,11 @@ from dpiu_jax.transforms import Inputs, future_to_frame, normalize, random_rotat
 STAGES = ("ae", "bank", "addr_warm", "addr", "gan")
 
 
-def make_state(params, lr: float, clip: float) -> train_state.TrainState:
+def make_state(params, lr: float, clip: float, decay_steps: int = 0) -> train_state.TrainState:
+    """Adam with global-norm clipping; with ``decay_steps > 0`` the learning rate follows a
+    cosine decay from `lr` to lr / 20 over that many steps (then stays there)."""
+    if decay_steps > 0:
+        lr = optax.cosine_decay_schedule(lr, decay_steps, alpha=0.05)
     tx = optax.chain(optax.clip_by_global_norm(clip), optax.adam(lr))
     return train_state.TrainState.create(apply_fn=None, params=params, tx=tx)
 
