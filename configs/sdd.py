@@ -15,10 +15,10 @@ def get_config():
         data=DataConfig(dataset="sdd", t_obs=8, t_pred=12, max_neighbors=8, augment_reverse=True,
                         scale=ScaleConfig("constant", 0.0, 20.0)),
         model=ModelConfig(),
-        memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=8192),
+        memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=16384),
         intent=IntentConfig(num_retrieved=(120, 180, 240), prefilter=(200, 225, 300),
                             kde_bandwidth=0.75, literal_bandwidth=0.05),
-        train=TrainConfig(seed=0, batch_size=256, ae_epochs=15, addr_warm_epochs=1, addr_epochs=3,
-                          gan_epochs=6, addr_label_thresh=4.0, dest_noise=0.25,
+        train=TrainConfig(seed=0, batch_size=256, ae_epochs=20, addr_warm_epochs=1, addr_epochs=1,
+                          gan_epochs=6, lr_schedule="cosine", addr_label_thresh=4.0, dest_noise=0.25,
                           ckpt_every_steps=200),
     )

@@ -1,29 +1,40 @@
 #!/usr/bin/env bash
-# The paper's tables from the shipped checkpoints (raw outputs under results/paper/):
+# Every result table of the README from the shipped checkpoints, in one command (raw outputs
+# under results/; SKIP_HEADLINE=1 skips the Tables I-III / baseline evaluations):
+#   Tables I-III - scripts/baselines.sh + scripts/evaluate_all.sh -> results/{baselines,models}/,
 #   Table IV  - SDD at K = 20, 14, 8, 2 (with the decline rates),
-#   Table VI  - ablations (multiscale, inclination, coarse-intention dropout, KDE prior),
+#   Table VI  - ablations (multiscale, inclination, coarse-intention dropout; the KDE prior on
+#               the PRIOR list only: at K = 20 it can only re-order the intentions),
 #   mean ± std over 3 evaluation keys for the headline numbers.
+# The "full" row of Table VI is results/models/<d>.json (scripts/evaluate_all.sh, the same command).
 #   ABLATE="sdd eth hotel univ zara1 zara2" SEEDS="sdd eth hotel" bash scripts/paper_tables.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 ABLATE=${ABLATE:-"sdd eth hotel univ zara1 zara2"}
 SEEDS=${SEEDS:-"sdd eth hotel univ zara1 zara2 apolloscape"}
+PRIOR=${PRIOR:-"sdd"}
 PY=${PY:-.venv/bin/python}
 OUT=results/paper
 mkdir -p "$OUT"
 ev() { "$PY" evaluate.py --data-root "$ROOT" "$@"; }
 
+# Tables I-III (every shipped checkpoint, K = 20) and the constant-velocity rows
+if [[ -z "${SKIP_HEADLINE:-}" ]]; then
+  PY="$PY" bash scripts/baselines.sh "$ROOT"
+  PY="$PY" bash scripts/evaluate_all.sh "$ROOT"
+fi
 ev --dataset sdd --checkpoint checkpoints/sdd --k 20 14 8 2 --json "$OUT/sdd_k.json" | tee "$OUT/sdd_k.txt"
 
 declare -A VARIANT=(
-  [full]=""
   [no_multiscale]="--set intent.use_multiscale=False"
   [no_inclination]="--set intent.use_inclination=False"
   [no_dropout]="--set intent.use_dropout=False"
   [no_prior]="--set intent.use_prior=False"
 )
 for d in $ABLATE; do
-  for v in full no_multiscale no_inclination no_dropout no_prior; do
+  vs="no_multiscale no_inclination no_dropout"
+  [[ " $PRIOR " == *" $d "* ]] && vs="$vs no_prior"
+  for v in $vs; do
     # shellcheck disable=SC2086
     ev --dataset "$d" --checkpoint "checkpoints/$d" --k 20 ${VARIANT[$v]} \
        --json "$OUT/ablation_${v}_$d.json" | tee "$OUT/ablation_${v}_$d.txt"
@@ -36,3 +47,4 @@ for d in $SEEDS; do
   done
 done
 "$PY" scripts/tables.py > "$OUT/tables.md"
+"$PY" scripts/tables.py --readme

@@ -91,6 +91,11 @@ def k_table():
     return "\n".join(rows)
 
 
+def _ablation_path(key, d):
+    """The full model's row is its headline evaluation (the same command)."""
+    return Path(f"results/models/{d}.json") if key == "full" else Path(f"results/paper/ablation_{key}_{d}.json")
+
+
 def ablation_table():
     rows = ["| variant | SDD ADE (px) | SDD FDE (px) | ETH-UCY avg ADE (m) | ETH-UCY avg FDE (m) |", "|---|---:|---:|---:|---:|"]
     names = [("full", "full DPIU"), ("no_multiscale", "without multiscale"), ("no_inclination", "without inclination"),
@@ -100,7 +105,7 @@ def ablation_table():
         cells = []
         for d in ("sdd", "eth_ucy"):
             if d == "sdd":
-                p = Path(f"results/paper/ablation_{key}_sdd.json")
+                p = _ablation_path(key, "sdd")
                 if p.exists():
                     r = json.loads(p.read_text())
                     a, f = headline(r)
@@ -109,7 +114,7 @@ def ablation_table():
                 else:
                     cells += ["", ""]
             else:
-                ps = [p for p in (Path(f"results/paper/ablation_{key}_{e}.json") for e in ETH) if p.exists()]
+                ps = [p for p in (_ablation_path(key, e) for e in ETH) if p.exists()]
                 if ps:
                     rs = [json.loads(p.read_text()) for p in ps]
                     n = len(rs)
@@ -136,6 +141,50 @@ def seeds_table():
         sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
         rows.append(f"| {d} | {len(rs)} | {statistics.mean(a):.3f} ± {sd(a):.3f} | {statistics.mean(f):.3f} ± {sd(f):.3f} |")
     return "\n".join(rows) if found else "(not generated yet: run scripts/paper_tables.sh)"
+
+
+def train_seeds_table():
+    """Mean ± std over training seeds: the shipped model plus results/train_seeds/<d>_seed*.json."""
+    import statistics
+
+    import configs
+    rows = ["| dataset | training seeds | ADE_20 mean ± std | FDE_20 mean ± std | per seed (ADE / FDE) |",
+            "|---|---|---|---|---|"]
+    found = False
+    models = load("models/*.json")
+    for d in DATASETS:
+        ps = sorted(Path("results/train_seeds").glob(f"{d}_seed*.json"))
+        if not ps or d not in models:
+            continue
+        found = True
+        shipped = configs.load(d).train.seed
+        rs = [(shipped, models[d])] + [(int(p.stem.split("_seed")[1]), json.loads(p.read_text())) for p in ps]
+        a = [headline(r)[0] for _, r in rs]
+        f = [headline(r)[1] for _, r in rs]
+        sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
+        per = ", ".join(f"{s}: {x:.3f} / {y:.3f}" for (s, _), x, y in zip(rs, a, f))
+        rows.append(f"| {d} | {len(rs)} | {statistics.mean(a):.3f} ± {sd(a):.3f} | "
+                    f"{statistics.mean(f):.3f} ± {sd(f):.3f} | {per} |")
+    return "\n".join(rows) if found else "(not generated yet: run scripts/train_seeds.sh)"
+
+
+def tried_table():
+    """The previous shipped schedule (results/train_logs/previous/, session-1 checkpoints) against
+    the current checkpoints, test split, K = 20."""
+    cur = load("models/*.json")
+    rows = ["| dataset | previous schedule: ADE_20 / FDE_20 | current: ADE_20 / FDE_20 | change | MemoNet |",
+            "|---|---|---|---|---|"]
+    found = False
+    for d in DATASETS:
+        p = Path(f"results/train_logs/previous/{d}.json")
+        if not p.exists() or d not in cur:
+            continue
+        found = True
+        (a0, f0), (a1, f1) = headline(json.loads(p.read_text())), headline(cur[d])
+        rows.append(f"| {d} | {a0:.3f} / {f0:.3f} | {a1:.3f} / {f1:.3f} | "
+                    f"{100 * (a1 / a0 - 1):+.1f}% / {100 * (f1 / f0 - 1):+.1f}% | "
+                    f"{'/'.join(map(str, MEMONET.get(d, ('-', '-'))))} |")
+    return "\n".join(rows) if found else "(no previous results)"
 
 
 def bench_table():
@@ -165,7 +214,8 @@ def bench_table():
 
 
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
-          "seeds": seeds_table, "bench": bench_table}
+          "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
+          "bench": bench_table}
 
 
 def main():

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Variation over training seeds: train each dataset again with other `train.seed`s (each in
+# its own workdir runs/<d>_seed<s>, resumable) and evaluate it on the test split with the
+# README's command -> results/train_seeds/<d>_seed<s>.{json,txt}. The shipped checkpoint
+# (results/models/<d>.json) is the third seed of the README's mean ± std.
+#   SEEDS="2 3" bash scripts/train_seeds.sh [DATA_ROOT] [datasets...]
+set -euo pipefail
+ROOT=${1:-${DPIU_DATA:-../shared/data}}
+shift || true
+SETS=${*:-"zara1 hotel"}
+SEEDS=${SEEDS:-"2 3"}
+PY=${PY:-.venv/bin/python}
+OUT=results/train_seeds
+mkdir -p "$OUT"
+for d in $SETS; do
+  for s in $SEEDS; do
+    w="runs/${d}_seed$s"
+    "$PY" train.py --dataset "$d" --data-root "$ROOT" --workdir "$w" --seed "$s" --no-progress \
+        2>&1 | grep -v -e '^WARNING:absl' > "$OUT/${d}_seed${s}.log"
+    "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "$w" --k 20 \
+        --json "$OUT/${d}_seed$s.json" | tee "$OUT/${d}_seed$s.txt"
+  done
+done
