@@ -1,0 +1,93 @@
+"""Validation-only exploration of inference settings for a trained model (never the test split).
+
+Rebuilds the memory banks at each --capacity from the checkpoint's own autoencoders, then
+evaluates the validation split at K = 20 for every --variant (config overrides, as for
+evaluate.py --set), and reports the oracle: the best of all decoded coarse intentions.
+One JSON line per run goes to stdout and to --out.
+
+  python scripts/explore.py --checkpoint checkpoints/sdd --data-root ../shared/data \\
+      --capacity 8192 16384 --variant "intent.kmeans_iters=30" \\
+      --variant "intent.num_retrieved=(60, 90, 120);intent.prefilter=(200, 225, 300)" --out results/explore/sdd.jsonl
+"""
+import argparse
+import ast
+import functools
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--data-root")
+    ap.add_argument("--capacity", type=int, nargs="+", help="bank sizes to rebuild (default: as trained)")
+    ap.add_argument("--variant", action="append", default=[],
+                    help="KEY=VALUE overrides separated by ';' (one run), at the largest capacity")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from dpiu_jax import config as config_lib
+    from dpiu_jax import evaluation, memory, model
+    from dpiu_jax.data import load_split
+    from dpiu_jax.train import loop, stages
+
+    cfg, params, banks, _ = evaluation.load_checkpoint(args.checkpoint)
+    val = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)
+    out = open(args.out, "w")
+
+    def emit(rec):
+        line = json.dumps(dict(dataset=cfg.data.dataset, split="val", n=len(val), **rec))
+        print(line, flush=True)
+        out.write(line + "\n")
+
+    caps = args.capacity or [cfg.memory.capacity]
+    train, _ = loop.load_training_data(cfg, args.data_root)
+    bf = jax.jit(functools.partial(stages.bank_features, cfg=cfg))
+    feats = loop._mean_over(train, 512, lambda b, i: tuple(x for s in bf(params["ae"], b) for x in s))
+    store = jnp.dtype(cfg.memory.store_dtype)
+
+    def build(cap):
+        mc = cfg.memory
+        bs = [memory.build_bank(*feats[4 * r:4 * r + 4], mc.theta_his, mc.theta_des, cap)
+              for r in range(len(cfg.model.windows))]
+        # the same float round-off as a shipped checkpoint
+        return tuple(memory.Bank(*(x if x.dtype == bool else x.astype(store).astype(jnp.float32)
+                                   for x in b)) for b in bs)
+
+    @jax.jit
+    def oracle(banks, batch):
+        inputs, fut, frame = stages.prepare(batch, cfg, None)
+        coarse, _, _ = model.coarse_intentions(params, banks, inputs, cfg)
+        err = jnp.linalg.norm(jnp.concatenate(coarse, 1) - fut[:, None, -1], axis=-1).min(-1)
+        return err * frame.scale
+
+    def run(banks, cap, overrides):
+        c = config_lib.replace(cfg, **overrides) if overrides else cfg
+        res, _ = evaluation.evaluate_model(c, params, banks, val, [20])
+        items = int(sum(np.asarray(b.valid).sum() for b in banks))
+        emit(dict(capacity=cap, bank_items=items, overrides=overrides,
+                  **{k: res[k] for k in ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")}))
+
+    for cap in caps:
+        banks = build(cap)
+        run(banks, cap, {})
+    (orc,) = loop._mean_over(val, 512, lambda b, i: oracle(banks, b))
+    emit(dict(capacity=caps[-1], oracle_min_over_all_coarse_intentions=float(orc.mean())))
+    for v in args.variant:
+        overrides = {}
+        for kv in v.split(";"):
+            k, _, val_ = kv.partition("=")
+            overrides[k.strip()] = ast.literal_eval(val_)
+        run(banks, caps[-1], overrides)
+    out.close()
+
+
+if __name__ == "__main__":
+    main()
