@@ -7,11 +7,11 @@
 #               the PRIOR list only: at K = 20 it can only re-order the intentions),
 #   mean ± std over 3 evaluation keys for the headline numbers.
 # The "full" row of Table VI is results/models/<d>.json (scripts/evaluate_all.sh, the same command).
-#   ABLATE="sdd eth hotel univ zara1 zara2" SEEDS="sdd eth hotel" bash scripts/paper_tables.sh [DATA_ROOT]
+#   ABLATE="sdd eth hotel univ zara1 zara2" SEEDS="sdd eth hotel zara1" bash scripts/paper_tables.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 ABLATE=${ABLATE:-"sdd eth hotel univ zara1 zara2"}
-SEEDS=${SEEDS:-"sdd eth hotel univ zara1 zara2 apolloscape"}
+SEEDS=${SEEDS:-"sdd eth hotel zara1"}
 PRIOR=${PRIOR:-"sdd"}
 PY=${PY:-.venv/bin/python}
 OUT=results/paper

@@ -97,7 +97,12 @@ def _ablation_path(key, d):
 
 
 def ablation_table():
-    rows = ["| variant | SDD ADE (px) | SDD FDE (px) | ETH-UCY avg ADE (m) | ETH-UCY avg FDE (m) |", "|---|---:|---:|---:|---:|"]
+    # The paper's Table VI adds the parts cumulatively; its rows "multiscale + inclination" and
+    # "multiscale + dropout" are our "without dropout" and "without inclination".
+    paper = {"full": "8.29 / 12.13, 0.18 / 0.32", "no_inclination": "8.33 / 12.37, 0.20 / 0.34",
+             "no_dropout": "8.48 / 12.49, 0.21 / 0.35"}
+    rows = ["| variant | SDD ADE (px) | SDD FDE (px) | ETH-UCY avg ADE (m) | ETH-UCY avg FDE (m) | paper: SDD, ETH-UCY (ADE / FDE) |",
+            "|---|---:|---:|---:|---:|---|"]
     names = [("full", "full DPIU"), ("no_multiscale", "without multiscale"), ("no_inclination", "without inclination"),
              ("no_dropout", "without coarse-intention dropout"), ("no_prior", "without KDE prior (eq. 17-21)")]
     any_ = False
@@ -122,7 +127,7 @@ def ablation_table():
                     cells += [f"{sum(x['minADE_20'] for x in rs) / n:.3f}{tag}", f"{sum(x['minFDE_20'] for x in rs) / n:.3f}"]
                 else:
                     cells += ["", ""]
-        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+        rows.append(f"| {label} | " + " | ".join(cells) + f" | {paper.get(key, '')} |")
     return "\n".join(rows) if any_ else "(not generated yet: run scripts/paper_tables.sh)"
 
 
