@@ -36,9 +36,9 @@ def main():
     from dpiu_jax import config as config_lib
     from dpiu_jax import evaluation, memory, model
     from dpiu_jax.data import load_split
-    from dpiu_jax.train import loop, stages
+    from dpiu_jax.train import checkpoint, loop, stages
 
-    cfg, params, banks, _ = evaluation.load_checkpoint(args.checkpoint)
+    cfg, params, _, _ = evaluation.load_checkpoint(args.checkpoint)
     val = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)
     out = open(args.out, "w")
 
@@ -51,15 +51,14 @@ def main():
     train, _ = loop.load_training_data(cfg, args.data_root)
     bf = jax.jit(functools.partial(stages.bank_features, cfg=cfg))
     feats = loop._mean_over(train, 512, lambda b, i: tuple(x for s in bf(params["ae"], b) for x in s))
-    store = jnp.dtype(cfg.memory.store_dtype)
+    store = cfg.memory.store_dtype
 
     def build(cap):
         mc = cfg.memory
         bs = [memory.build_bank(*feats[4 * r:4 * r + 4], mc.theta_his, mc.theta_des, cap)
               for r in range(len(cfg.model.windows))]
         # the same float round-off as a shipped checkpoint
-        return tuple(memory.Bank(*(x if x.dtype == bool else x.astype(store).astype(jnp.float32)
-                                   for x in b)) for b in bs)
+        return checkpoint.cast_banks(checkpoint.cast_banks(tuple(bs), store), jnp.float32)
 
     @jax.jit
     def oracle(banks, batch):
