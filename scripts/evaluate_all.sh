@@ -5,9 +5,8 @@ set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 shift || true
 SETS=${*:-"eth hotel univ zara1 zara2 sdd apolloscape"}
-PY=${PY:-.venv/bin/python}
+source "$(dirname "$0")/_common.sh"
 mkdir -p results/models
 for d in $SETS; do
-  "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "checkpoints/$d" --k 20 \
-      --json "results/models/$d.json" | tee "results/models/$d.txt"
+  evaluate_to "$d" "checkpoints/$d" "results/models/$d"
 done

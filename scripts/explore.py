@@ -11,7 +11,6 @@ One JSON line per run goes to stdout and to --out.
 """
 import argparse
 import ast
-import functools
 import json
 import sys
 from pathlib import Path
@@ -34,7 +33,7 @@ def main():
     import numpy as np
 
     from dpiu_jax import config as config_lib
-    from dpiu_jax import evaluation, memory, model
+    from dpiu_jax import evaluation, model
     from dpiu_jax.data import load_split
     from dpiu_jax.train import checkpoint, loop, stages
 
@@ -49,16 +48,12 @@ def main():
 
     caps = args.capacity or [cfg.memory.capacity]
     train, _ = loop.load_training_data(cfg, args.data_root)
-    bf = jax.jit(functools.partial(stages.bank_features, cfg=cfg))
-    feats = loop._mean_over(train, 512, lambda b, i: tuple(x for s in bf(params["ae"], b) for x in s))
     store = cfg.memory.store_dtype
 
     def build(cap):
-        mc = cfg.memory
-        bs = [memory.build_bank(*feats[4 * r:4 * r + 4], mc.theta_his, mc.theta_des, cap)
-              for r in range(len(cfg.model.windows))]
+        bs, _ = loop.build_banks(cfg, params["ae"], train, capacity=cap)
         # the same float round-off as a shipped checkpoint
-        return checkpoint.cast_banks(checkpoint.cast_banks(tuple(bs), store), jnp.float32)
+        return checkpoint.cast_banks(checkpoint.cast_banks(bs, store), jnp.float32)
 
     @jax.jit
     def oracle(banks, batch):
@@ -77,7 +72,7 @@ def main():
     for cap in caps:
         banks = build(cap)
         run(banks, cap, {})
-    (orc,) = loop._mean_over(val, 512, lambda b, i: oracle(banks, b))
+    (orc,) = loop.map_rows(val, 512, lambda b, i: oracle(banks, b))
     emit(dict(capacity=caps[-1], oracle_min_over_all_coarse_intentions=float(orc.mean())))
     for v in args.variant:
         overrides = {}

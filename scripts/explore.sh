@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
 # The validation-only explorations quoted in the README ("What was tried") -> results/explore/
+# (the two training variants, width 64 and batch 64, are single train.py commands: first line
+# of results/explore/{w64,b64}_zara1.log)
 #   bash scripts/explore.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
@@ -17,3 +19,18 @@ mkdir -p results/explore
   --variant "intent.keep_frac=0.5" \
   --variant "intent.kde_bandwidth=0.4" \
   --out results/explore/sdd.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
+# ETH-UCY: the number of retrieved items, dropout, inclination sharpness, one scale (zara1, hotel)
+for d in zara1 hotel; do
+  "$PY" scripts/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" \
+    --variant "intent.num_retrieved=(120, 180, 240);intent.prefilter=(150, 225, 300)" \
+    --variant "intent.num_retrieved=(200, 250, 300);intent.prefilter=(250, 310, 375)" \
+    --variant "intent.num_retrieved=(640, 800, 960);intent.prefilter=(800, 1000, 1200)" \
+    --variant "intent.keep_frac=1.0" \
+    --variant "intent.omega=(8.0, 7.0, 6.0)" \
+    --variant "intent.use_multiscale=False;intent.num_retrieved=(320, 400, 480)" \
+    --out "results/explore/$d.jsonl" 2>&1 | grep -v -e '^WARNING' -e 'Warn'
+done
+# A retrained addresser (listwise pseudo-label over 1,000 raw-cosine candidates), zara1
+"$PY" scripts/addr_probe.py --checkpoint checkpoints/zara1 --data-root "$ROOT" --loss listwise \
+  --epochs 2 --lr 1e-3 --train-prefilter 1000 --eval-prefilter 1 2.5 10 \
+  --out results/explore/addr_listwise_zara1.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'

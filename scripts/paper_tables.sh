@@ -7,23 +7,23 @@
 #               the PRIOR list only: at K = 20 it can only re-order the intentions),
 #   mean ± std over 3 evaluation keys for the headline numbers.
 # The "full" row of Table VI is results/models/<d>.json (scripts/evaluate_all.sh, the same command).
-#   ABLATE="sdd eth hotel univ zara1 zara2" SEEDS="sdd eth hotel zara1" bash scripts/paper_tables.sh [DATA_ROOT]
+#   ABLATE="sdd eth hotel univ zara1 zara2" SEEDS="sdd eth hotel univ zara1 zara2 apolloscape" bash scripts/paper_tables.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 ABLATE=${ABLATE:-"sdd eth hotel univ zara1 zara2"}
-SEEDS=${SEEDS:-"sdd eth hotel zara1"}
+SEEDS=${SEEDS:-"sdd eth hotel univ zara1 zara2 apolloscape"}
 PRIOR=${PRIOR:-"sdd"}
-PY=${PY:-.venv/bin/python}
+source "$(dirname "$0")/_common.sh"
 OUT=results/paper
 mkdir -p "$OUT"
-ev() { "$PY" evaluate.py --data-root "$ROOT" "$@"; }
 
 # Tables I-III (every shipped checkpoint, K = 20) and the constant-velocity rows
 if [[ -z "${SKIP_HEADLINE:-}" ]]; then
   PY="$PY" bash scripts/baselines.sh "$ROOT"
   PY="$PY" bash scripts/evaluate_all.sh "$ROOT"
 fi
-ev --dataset sdd --checkpoint checkpoints/sdd --k 20 14 8 2 --json "$OUT/sdd_k.json" | tee "$OUT/sdd_k.txt"
+"$PY" evaluate.py --data-root "$ROOT" --dataset sdd --checkpoint checkpoints/sdd --k 20 14 8 2 \
+    --json "$OUT/sdd_k.json" | tee "$OUT/sdd_k.txt"
 
 declare -A VARIANT=(
   [no_multiscale]="--set intent.use_multiscale=False"
@@ -36,14 +36,12 @@ for d in $ABLATE; do
   [[ " $PRIOR " == *" $d "* ]] && vs="$vs no_prior"
   for v in $vs; do
     # shellcheck disable=SC2086
-    ev --dataset "$d" --checkpoint "checkpoints/$d" --k 20 ${VARIANT[$v]} \
-       --json "$OUT/ablation_${v}_$d.json" | tee "$OUT/ablation_${v}_$d.txt"
+    evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_${v}_$d" ${VARIANT[$v]}
   done
 done
 for d in $SEEDS; do
   for s in 1 2 3; do
-    ev --dataset "$d" --checkpoint "checkpoints/$d" --k 20 --seed "$s" \
-       --json "$OUT/seed_${s}_$d.json" | tee "$OUT/seed_${s}_$d.txt"
+    evaluate_to "$d" "checkpoints/$d" "$OUT/seed_${s}_$d" --seed "$s"
   done
 done
 "$PY" scripts/tables.py > "$OUT/tables.md"

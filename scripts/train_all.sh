@@ -6,7 +6,7 @@ set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 shift || true
 SETS=${*:-"sdd eth hotel univ zara1 zara2 apolloscape"}
-PY=${PY:-.venv/bin/python}
+source "$(dirname "$0")/_common.sh"
 mkdir -p results/models results/train_logs
 for d in $SETS; do
   start=$(date +%s)
@@ -14,6 +14,5 @@ for d in $SETS; do
       2>&1 | grep -v -e '^WARNING:absl' | tee -a "results/train_logs/$d.log"
   echo "[wall] $d trained in $(( $(date +%s) - start )) s on $(nproc) cores" | tee -a "results/train_logs/$d.log"
   rm -rf "checkpoints/$d" && mkdir -p checkpoints && cp -r "runs/$d/model" "checkpoints/$d"
-  "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "checkpoints/$d" --k 20 \
-      --json "results/models/$d.json" | tee "results/models/$d.txt"
+  evaluate_to "$d" "checkpoints/$d" "results/models/$d"
 done

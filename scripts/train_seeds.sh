@@ -7,9 +7,9 @@
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 shift || true
-SETS=${*:-"zara1 hotel"}
+SETS=${*:-"zara1 sdd"}
 SEEDS=${SEEDS:-"2 3"}
-PY=${PY:-.venv/bin/python}
+source "$(dirname "$0")/_common.sh"
 OUT=results/train_seeds
 mkdir -p "$OUT"
 for d in $SETS; do
@@ -17,7 +17,6 @@ for d in $SETS; do
     w="runs/${d}_seed$s"
     "$PY" train.py --dataset "$d" --data-root "$ROOT" --workdir "$w" --seed "$s" --no-progress \
         2>&1 | grep -v -e '^WARNING:absl' > "$OUT/${d}_seed${s}.log"
-    "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "$w" --k 20 \
-        --json "$OUT/${d}_seed$s.json" | tee "$OUT/${d}_seed$s.txt"
+    evaluate_to "$d" "$w" "$OUT/${d}_seed$s"
   done
 done

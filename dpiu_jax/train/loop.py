@@ -70,15 +70,33 @@ def best_params(run: dict) -> dict:
             "disc": run["disc"].params}
 
 
-def _mean_over(samples, batch_size, fn) -> list[np.ndarray]:
-    """Apply a jitted per-row fn (returning one array or a tuple) over all batches of `samples`;
-    return the per-row values of each output, padding rows dropped."""
+def map_rows(samples, batch_size, fn) -> list[np.ndarray]:
+    """Apply a jitted per-row fn(batch, batch_index) (returning one array or a tuple) over all
+    batches of `samples`; return the per-row values of each output, padding rows dropped."""
     out = []
     for i, b in enumerate(iterate_batches(samples, batch_size)):
         vals = fn(b, i)
         vals = vals if isinstance(vals, tuple) else (vals,)
         out.append([np.asarray(v)[np.asarray(b.mask)] for v in vals])
     return [np.concatenate(c) for c in zip(*out)]
+
+
+def build_banks(cfg: Config, ae_params, samples, bank_features=None,
+                capacity: int | None = None) -> tuple[tuple, list[str]]:
+    """The memory banks of every scale (eq. 9) from the autoencoders `ae_params` over
+    `samples` (`cfg.memory` thresholds; `capacity` defaults to `cfg.memory.capacity`).
+    `bank_features`: the jitted `stages.bank_features` if the caller has one.
+    Returns (banks, one "scale w: n -> kept" message per scale)."""
+    bf = bank_features or jax.jit(functools.partial(stages.bank_features, cfg=cfg))
+    feats = map_rows(samples, cfg.train.batch_size,
+                     lambda b, i: tuple(x for scale in bf(ae_params, b) for x in scale))
+    mc, banks, msgs = cfg.memory, [], []
+    for r, w in enumerate(cfg.model.windows):
+        k, v, s, d = feats[4 * r: 4 * r + 4]
+        bank = memory.build_bank(k, v, s, d, mc.theta_his, mc.theta_des, capacity or mc.capacity)
+        banks.append(bank)
+        msgs.append(f"scale {w}: {len(k)} -> {int(np.asarray(bank.valid).sum())}")
+    return tuple(banks), msgs
 
 
 class Trainer:
@@ -240,36 +258,28 @@ class Trainer:
             return loss
 
         def validate():
-            (err,) = _mean_over(self.val, self.cfg.train.batch_size,
+            (err,) = map_rows(self.val, self.cfg.train.batch_size,
                                 lambda b, i: self.ae_eval(self.run["ae"].params, b))
             return {"val_ae_fde": float(err.mean()), "val_score": float(err.mean())}
 
         self._epochs("ae", self.cfg.train.ae_epochs, step, validate, "ae_best")
 
     def stage_bank(self):
-        feats = _mean_over(self.train, self.cfg.train.batch_size,
-                           lambda b, i: tuple(x for scale in self.bank_features(self.run["ae_best"], b)
-                                              for x in scale))
-        banks, msgs = [], []
-        mc = self.cfg.memory
-        for r in range(len(self.cfg.model.windows)):
-            k, v, s, d = feats[4 * r: 4 * r + 4]
-            bank = memory.build_bank(k, v, s, d, mc.theta_his, mc.theta_des, mc.capacity)
-            n_valid = int(np.asarray(bank.valid).sum())
-            need = self.cfg.intent.prefilter[r]
+        banks, msgs = build_banks(self.cfg, self.run["ae_best"], self.train,
+                                  self.bank_features)
+        for r, bank in enumerate(banks):
+            n_valid, need = int(np.asarray(bank.valid).sum()), self.cfg.intent.prefilter[r]
             if n_valid < need:
                 raise ValueError(f"memory bank of scale {r} holds {n_valid} items, fewer than the "
                                  f"{need} candidates intent.prefilter asks for; lower it or the thresholds")
-            banks.append(bank)
-            msgs.append(f"scale {self.cfg.model.windows[r]}: {len(k)} -> {n_valid}")
-        self.run["banks"] = tuple(banks)
+        self.run["banks"] = banks
         self.log("[bank] items kept after the eq. 9 filter: " + ", ".join(msgs))
         self._log_metrics({"stage": "bank", "sizes": msgs})
 
     def _int_validate(self):
         params = {"ae": self.run["ae_best"], "addr": self.run["addr"].params}
         key = jax.random.key(self.cfg.train.eval_seed)
-        (err,) = _mean_over(self.val, self.cfg.train.batch_size,
+        (err,) = map_rows(self.val, self.cfg.train.batch_size,
                             lambda b, i: self.int_eval(params, self.run["banks"], b, jax.random.fold_in(key, i)))
         return {"val_intent_minFDE": float(err.mean()), "val_score": float(err.mean())}
 
@@ -300,7 +310,7 @@ class Trainer:
         def validate():
             params = dict(best_params(self.run), gen=self.run["gen"].params)
             key = jax.random.key(self.cfg.train.eval_seed)
-            ade, fde, afde = _mean_over(self.val, self.cfg.train.batch_size,
+            ade, fde, afde = map_rows(self.val, self.cfg.train.batch_size,
                                         lambda b, i: self.pred_eval(params, self.run["banks"], b,
                                                                     jax.random.fold_in(key, i)))
             k = self.cfg.intent.num_intentions
