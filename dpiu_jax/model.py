@@ -75,12 +75,19 @@ def encode(params: dict, inputs: Inputs, cfg: Config) -> tuple[jax.Array, ...]:
 
 
 def address(addr: Addresser, p, q: jax.Array, bank_keys: jax.Array, cand: jax.Array) -> jax.Array:
-    """Addresser scores (eq. 10) of queries q [B, D] against bank items cand [B, P]: the memory
-    half W_m is applied once to the whole bank [M, D] (it does not depend on the query), then
-    gathered; far cheaper than embedding B x P candidates."""
+    """Addresser scores (eq. 10) of queries q [B, D] against bank items cand [B, P].
+
+    The memory half W_m does not depend on the query, so it is applied to whichever is
+    smaller (a static choice from the shapes): the whole bank [M, D] once, then gathered
+    (training and batched evaluation, B x P > M), or only the B x P candidate rows (small
+    batches, e.g. batch-1 latency). Both give the same scores; -1 candidates read row 0."""
     eq = addr.apply(p, q, method=Addresser.embed_query)                         # [B, D]
-    em = addr.apply(p, bank_keys, method=Addresser.embed_memory)                # [M, D]
-    return cosine(eq[:, None], em[jnp.maximum(cand, 0)])
+    rows = jnp.maximum(cand, 0)
+    if cand.size < bank_keys.shape[0]:
+        em = addr.apply(p, bank_keys[rows], method=Addresser.embed_memory)      # [B, P, D]
+    else:
+        em = addr.apply(p, bank_keys, method=Addresser.embed_memory)[rows]      # [M, D] -> [B, P, D]
+    return cosine(eq[:, None], em)
 
 
 def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):

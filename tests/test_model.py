@@ -80,3 +80,25 @@ def test_invalid_bank_items_are_never_retrieved():
     for r, (q, bank) in enumerate(zip(feats, banks)):
         _, cand = memory.retrieve(q, bank.keys, bank.valid, cfg.intent.prefilter[r])
         assert not np.isin(np.asarray(cand), np.arange(cfg.memory.capacity - 7, cfg.memory.capacity)).any()
+
+
+@pytest.mark.parametrize("batch", [1, 40])
+def test_addresser_scores_match_a_numpy_cosine_on_both_paths(batch):
+    """`model.address` embeds either the candidate rows (B x P < M) or the whole bank: both must
+    give cos(W_q q, W_m k) for every candidate, here against a NumPy cosine of explicit embeddings."""
+    cfg = tiny_config()
+    mods = model.modules(cfg)
+    params = model.init_params(jax.random.key(0), cfg)
+    addr, p = mods.addr[0], params["addr"][0]
+    d, m, n_cand = 2 * cfg.model.feat_dim, 100, 5          # batch 1: 5 < 100; batch 40: 200 > 100
+    keys = jax.random.normal(jax.random.key(1), (m, d))
+    q = jax.random.normal(jax.random.key(2), (batch, d))
+    cand = jax.random.randint(jax.random.key(3), (batch, n_cand), -1, m)
+    got = np.asarray(model.address(addr, p, q, keys, cand))
+    eq = np.asarray(addr.apply(p, q, method=type(addr).embed_query), np.float64)
+    em = np.stack([np.asarray(addr.apply(p, keys[i][None], method=type(addr).embed_memory)[0],
+                              np.float64) for i in range(m)])
+    rows = em[np.maximum(np.asarray(cand), 0)]                                 # [B, P, D]
+    want = (eq[:, None] * rows).sum(-1) / (np.linalg.norm(eq, axis=-1)[:, None]
+                                           * np.linalg.norm(rows, axis=-1))
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
