@@ -7,7 +7,7 @@
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 shift || true
-SETS=${*:-"zara1 sdd"}
+SETS=${*:-"zara1 sdd hotel"}
 SEEDS=${SEEDS:-"2 3"}
 source "$(dirname "$0")/_common.sh"
 OUT=results/train_seeds
