@@ -131,8 +131,16 @@ def ablation_table():
     return "\n".join(rows) if any_ else "(not generated yet: run scripts/paper_tables.sh)"
 
 
-def seeds_table():
+def _spread(rs):
+    """Headline ADE / FDE of several results: (ADEs, FDEs, "ADE mean ± std | FDE mean ± std")."""
     import statistics
+    a = [headline(r)[0] for r in rs]
+    f = [headline(r)[1] for r in rs]
+    sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
+    return a, f, f"{statistics.mean(a):.3f} ± {sd(a):.3f} | {statistics.mean(f):.3f} ± {sd(f):.3f}"
+
+
+def seeds_table():
     rows = ["| dataset | eval keys | ADE_20 mean ± std | FDE_20 mean ± std |", "|---|---:|---|---|"]
     found = False
     for d in DATASETS:
@@ -141,17 +149,13 @@ def seeds_table():
             continue
         found = True
         rs = [json.loads(p.read_text()) for p in ps]
-        a = [headline(r)[0] for r in rs]
-        f = [headline(r)[1] for r in rs]
-        sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
-        rows.append(f"| {d} | {len(rs)} | {statistics.mean(a):.3f} ± {sd(a):.3f} | {statistics.mean(f):.3f} ± {sd(f):.3f} |")
+        _, _, cells = _spread(rs)
+        rows.append(f"| {d} | {len(rs)} | {cells} |")
     return "\n".join(rows) if found else "(not generated yet: run scripts/paper_tables.sh)"
 
 
 def train_seeds_table():
     """Mean ± std over training seeds: the shipped model plus results/train_seeds/<d>_seed*.json."""
-    import statistics
-
     import configs
     rows = ["| dataset | training seeds | ADE_20 mean ± std | FDE_20 mean ± std | per seed (ADE / FDE) |",
             "|---|---|---|---|---|"]
@@ -164,12 +168,9 @@ def train_seeds_table():
         found = True
         shipped = configs.load(d).train.seed
         rs = [(shipped, models[d])] + [(int(p.stem.split("_seed")[1]), json.loads(p.read_text())) for p in ps]
-        a = [headline(r)[0] for _, r in rs]
-        f = [headline(r)[1] for _, r in rs]
-        sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
+        a, f, cells = _spread([r for _, r in rs])
         per = ", ".join(f"{s}: {x:.3f} / {y:.3f}" for (s, _), x, y in zip(rs, a, f))
-        rows.append(f"| {d} | {len(rs)} | {statistics.mean(a):.3f} ± {sd(a):.3f} | "
-                    f"{statistics.mean(f):.3f} ± {sd(f):.3f} | {per} |")
+        rows.append(f"| {d} | {len(rs)} | {cells} | {per} |")
     return "\n".join(rows) if found else "(not generated yet: run scripts/train_seeds.sh)"
 
 

@@ -259,7 +259,7 @@ class Trainer:
 
         def validate():
             (err,) = map_rows(self.val, self.cfg.train.batch_size,
-                                lambda b, i: self.ae_eval(self.run["ae"].params, b))
+                              lambda b, i: self.ae_eval(self.run["ae"].params, b))
             return {"val_ae_fde": float(err.mean()), "val_score": float(err.mean())}
 
         self._epochs("ae", self.cfg.train.ae_epochs, step, validate, "ae_best")
@@ -280,7 +280,7 @@ class Trainer:
         params = {"ae": self.run["ae_best"], "addr": self.run["addr"].params}
         key = jax.random.key(self.cfg.train.eval_seed)
         (err,) = map_rows(self.val, self.cfg.train.batch_size,
-                            lambda b, i: self.int_eval(params, self.run["banks"], b, jax.random.fold_in(key, i)))
+                          lambda b, i: self.int_eval(params, self.run["banks"], b, jax.random.fold_in(key, i)))
         return {"val_intent_minFDE": float(err.mean()), "val_score": float(err.mean())}
 
     def stage_addr_warm(self):
@@ -311,8 +311,8 @@ class Trainer:
             params = dict(best_params(self.run), gen=self.run["gen"].params)
             key = jax.random.key(self.cfg.train.eval_seed)
             ade, fde, afde = map_rows(self.val, self.cfg.train.batch_size,
-                                        lambda b, i: self.pred_eval(params, self.run["banks"], b,
-                                                                    jax.random.fold_in(key, i)))
+                                      lambda b, i: self.pred_eval(params, self.run["banks"], b,
+                                                                  jax.random.fold_in(key, i)))
             k = self.cfg.intent.num_intentions
             return {f"val_minADE_{k}": float(ade.mean()), f"val_minFDE_{k}": float(fde.mean()),
                     f"val_ADE_at_minFDE_{k}": float(afde.mean()), "val_score": float(ade.mean() + fde.mean())}
