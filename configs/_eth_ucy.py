@@ -11,6 +11,13 @@ SCENE = {
     "zara2": dict(rotate=False, scale=ScaleConfig("divide", 1.5, 1.2)),
 }
 
+# Bank of the exported model (MemoryConfig.export_augment), chosen per split on validation:
+# adopted where it lowers the validation minFDE_20 by more than 1 %
+# (results/explore/bank_augment_<scene>.jsonl).
+EXPORT = {
+    "zara1": dict(export_augment=("reverse",), export_capacity=65536),
+}
+
 
 def eth_ucy_config(scene: str) -> Config:
     return Config(
@@ -18,7 +25,7 @@ def eth_ucy_config(scene: str) -> Config:
         data=DataConfig(dataset=scene, t_obs=8, t_pred=12, max_neighbors=8, augment_rotate=False,
                         **SCENE[scene]),
         model=ModelConfig(),
-        memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768),
+        memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768, **EXPORT.get(scene, {})),
         intent=IntentConfig(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
                             kde_bandwidth=0.3, literal_bandwidth=0.05),
         train=TrainConfig(seed=1, batch_size=256, ae_epochs=12, addr_warm_epochs=1, addr_epochs=1,

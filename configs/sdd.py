@@ -4,7 +4,12 @@ augmentation, addresser label threshold 80 px, endpoint noise 5 px.
 The networks see coordinates divided by a constant 20 px (`ScaleConfig("constant", value=20)`),
 so every length below that acts in the model frame is in units of 20 px: θ = 0.05 (= 1 px),
 label threshold 4 (= 80 px), noise 0.25 (= 5 px), KDE bandwidth 0.75 (= 15 px). Predictions
-are mapped back, so every reported number is in pixels."""
+are mapped back, so every reported number is in pixels.
+
+The exported bank adds mirror images of the (already time-reversed) training samples
+(`memory.export_augment`, adopted where it lowers the validation minFDE_20 by more than 1 %):
+16.05 -> 15.75 px
+(results/explore/bank_augment_sdd.jsonl)."""
 from dpiu_jax.config import (Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig,
                              ScaleConfig, TrainConfig)
 
@@ -15,7 +20,8 @@ def get_config():
         data=DataConfig(dataset="sdd", t_obs=8, t_pred=12, max_neighbors=8, augment_reverse=True,
                         scale=ScaleConfig("constant", 0.0, 20.0)),
         model=ModelConfig(),
-        memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=16384),
+        memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=16384,
+                            export_augment=("mirror",), export_capacity=32768),
         intent=IntentConfig(num_retrieved=(120, 180, 240), prefilter=(200, 225, 300),
                             kde_bandwidth=0.75, literal_bandwidth=0.05),
         train=TrainConfig(seed=0, batch_size=256, ae_epochs=20, addr_warm_epochs=1, addr_epochs=1,

@@ -19,10 +19,18 @@ class ScaleConfig:
       kind: 'none' | 'divide' | 'minus' | 'constant'.
       threshold: scales below this stay 1 ('divide' / 'minus').
       value: the divisor ('divide'), the subtrahend ('minus') or the constant ('constant').
+      memonet_output: inference only. Multiply the predictions by the scale once more, which
+        reproduces MemoNet's released ETH handling: there the training target is *not*
+        divided by the scale while the inputs are, and test predictions are multiplied by it.
+        This project trains with the symmetric normalisation (target divided too), and since
+        the scale is a function of the inputs, MemoNet's network equals ours times the scale
+        (g = s·f), so its world output is s²·f. For univ (constant 0.8) this shrinks every
+        prediction to 80 %.
     """
     kind: str = "none"
     threshold: float = 0.0
     value: float = 1.0
+    memonet_output: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,11 +99,18 @@ class MemoryConfig:
       capacity: fixed bank size per scale; after filtering, a deterministic even subsample
         keeps at most this many items (keeps shipped checkpoints small).
       store_dtype: dtype of the banks inside checkpoints.
+      export_augment: copies added to the training samples for the bank of the *exported*
+        model only: 'reverse' (time reversal), 'mirror' (y -> -y); each doubles the set
+        (`train.loop.bank_samples`). The addresser and cGAN stages train and select with the
+        plain bank; `scripts/export_banks.py` applies this to an already trained model.
+      export_capacity: bank size per scale of the exported model (0: `capacity`).
     """
     theta_his: float = 1.0
     theta_des: float = 1.0
     capacity: int = 8192
     store_dtype: str = "float16"
+    export_augment: tuple[str, ...] = ()
+    export_capacity: int = 0
 
 
 @dataclasses.dataclass(frozen=True)

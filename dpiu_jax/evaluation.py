@@ -24,7 +24,8 @@ def load_checkpoint(path, cfg_override: Config | None = None):
     meta = checkpoint.read_model_meta(path)
     cfg = cfg_override or config_lib.from_dict(meta["config"])
     like = model.init_params(jax.random.key(0), cfg)
-    params, banks, meta = checkpoint.load_model(path, like, loop.empty_banks(cfg), cfg.memory.store_dtype)
+    params, banks, meta = checkpoint.load_model(path, like, loop.empty_banks(cfg, exported=True),
+                                               cfg.memory.store_dtype)
     return cfg, params, banks, meta
 
 

@@ -132,6 +132,8 @@ def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Confi
     k_int, k_gen = jax.random.split(key)
     ints, probs = intent.predict_intentions(coarse, scores, k_int, cfg.intent, k)
     traj = generate(params, feats[0], ints, k_gen, cfg)
+    if cfg.data.scale.memonet_output:                     # ScaleConfig.memonet_output
+        frame = frame._replace(scale=frame.scale * frame.scale)
     return Prediction(to_world(traj, frame), to_world(ints, frame), probs)
 
 

@@ -25,6 +25,12 @@ def main():
     ap.add_argument("--capacity", type=int, nargs="+", help="bank sizes to rebuild (default: as trained)")
     ap.add_argument("--variant", action="append", default=[],
                     help="KEY=VALUE overrides separated by ';' (one run), at the largest capacity")
+    ap.add_argument("--train-fraction", type=float, nargs="+", default=[],
+                    help="also rebuild the banks from a fixed random part of the training "
+                         "samples (how accuracy grows with the memory size)")
+    ap.add_argument("--bank-augment", nargs="+", default=[], metavar="KINDS",
+                    help="also rebuild the banks from the training samples plus augmented copies, "
+                         "e.g. reverse mirror reverse,mirror (loop.bank_samples)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
 
@@ -50,8 +56,8 @@ def main():
     train, _ = loop.load_training_data(cfg, args.data_root)
     store = cfg.memory.store_dtype
 
-    def build(cap):
-        bs, _ = loop.build_banks(cfg, params["ae"], train, capacity=cap)
+    def build(cap, samples=train):
+        bs, _ = loop.build_banks(cfg, params["ae"], samples, capacity=cap)
         # the same float round-off as a shipped checkpoint
         return checkpoint.cast_banks(checkpoint.cast_banks(bs, store), jnp.float32)
 
@@ -62,16 +68,25 @@ def main():
         err = jnp.linalg.norm(jnp.concatenate(coarse, 1) - fut[:, None, -1], axis=-1).min(-1)
         return err * frame.scale
 
-    def run(banks, cap, overrides):
+    def run(banks, cap, overrides, **extra):
         c = config_lib.replace(cfg, **overrides) if overrides else cfg
         res, _ = evaluation.evaluate_model(c, params, banks, val, [20])
         items = int(sum(np.asarray(b.valid).sum() for b in banks))
-        emit(dict(capacity=cap, bank_items=items, overrides=overrides,
+        emit(dict(capacity=cap, bank_items=items, overrides=overrides, **extra,
                   **{k: res[k] for k in ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")}))
 
     for cap in caps:
         banks = build(cap)
         run(banks, cap, {})
+    order = np.random.default_rng(0).permutation(len(train))
+    for frac in args.train_fraction:
+        part = train.subset(np.sort(order[:int(round(frac * len(train)))]))
+        run(build(caps[-1], part), caps[-1], {}, train_fraction=frac)
+    for kinds in args.bank_augment:
+        aug = tuple(kinds.split(","))
+        part = loop.bank_samples(train, aug)
+        run(build(max(caps[-1], 2 ** int(np.ceil(np.log2(len(part))))), part), caps[-1], {},
+            bank_augment=aug)
     (orc,) = loop.map_rows(val, 512, lambda b, i: oracle(banks, b))
     emit(dict(capacity=caps[-1], oracle_min_over_all_coarse_intentions=float(orc.mean())))
     for v in args.variant:

@@ -34,3 +34,30 @@ done
 "$PY" scripts/addr_probe.py --checkpoint checkpoints/zara1 --data-root "$ROOT" --loss listwise \
   --epochs 2 --lr 1e-3 --train-prefilter 1000 --eval-prefilter 1 2.5 10 \
   --out results/explore/addr_listwise_zara1.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
+# Memory size: banks from a random 25/50/75 % of the training samples, and banks doubled with
+# time-reversed and/or mirrored copies (memory.export_augment is chosen from these)
+for d in zara1 sdd; do
+  "$PY" scripts/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" --train-fraction 0.25 0.5 0.75 \
+    --out "results/explore/bank_size_$d.jsonl" 2>&1 | grep -v -e '^WARNING' -e 'Warn'
+done
+for d in zara1 hotel eth univ; do
+  "$PY" scripts/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" \
+    --bank-augment reverse mirror reverse,mirror \
+    --out "results/explore/bank_augment_$d.jsonl" 2>&1 | grep -v -e '^WARNING' -e 'Warn'
+done
+"$PY" scripts/explore.py --checkpoint checkpoints/zara2 --data-root "$ROOT" --bank-augment reverse \
+  --out results/explore/bank_augment_zara2.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
+"$PY" scripts/explore.py --checkpoint checkpoints/sdd --data-root "$ROOT" --bank-augment mirror \
+  --out results/explore/bank_augment_sdd.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
+# MemoNet's ETH-UCY speed-scale output (data.scale.memonet_output): validation, and the test
+# split for the record (not used to choose; the validation split already rules it out)
+mkdir -p results/explore/memonet_scale
+for d in hotel eth; do
+  for split in val test; do
+    for m in False True; do
+      "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "checkpoints/$d" --k 20 \
+        --split "$split" --set "data.scale.memonet_output=$m" \
+        --json "results/explore/memonet_scale/${d}_${split}_$m.json"
+    done
+  done
+done

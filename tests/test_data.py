@@ -99,6 +99,24 @@ def test_reversal_is_involution(eth_test):
     assert len(both) == 2 * len(eth_test) and both.identity["parts"] == [False, True]
 
 
+def test_mirror_negates_y_and_bank_samples_doubles(eth_test):
+    from dpiu_jax.train.loop import bank_samples
+    m = eth_test.mirrored()
+    assert m != eth_test and m.identity["mirrored"] and m.mirrored() == eth_test
+    np.testing.assert_array_equal(m.obs[..., 0], eth_test.obs[..., 0])
+    np.testing.assert_array_equal(m.fut[..., 1], -eth_test.fut[..., 1])
+    np.testing.assert_array_equal(m.nbr_fut[..., 1], -eth_test.nbr_fut[..., 1])
+    assert not m.nbr[~m.nbr_mask].any()
+    # distances, hence every metric target, are unchanged by a mirror
+    np.testing.assert_allclose(np.linalg.norm(m.fut - m.obs[:, -1:], axis=-1),
+                               np.linalg.norm(eth_test.fut - eth_test.obs[:, -1:], axis=-1))
+    both = bank_samples(eth_test, ("reverse", "mirror"))
+    assert len(both) == 4 * len(eth_test)
+    np.testing.assert_array_equal(both.obs[3 * len(eth_test):], eth_test.reversed().mirrored().obs)
+    with pytest.raises(ValueError, match="unknown bank augmentation 'flip'"):
+        bank_samples(eth_test, ("flip",))
+
+
 # ----------------------------------------------------------------------------- bad inputs
 BAD_FILES = {
     "columns": ("0\t1\t1.0\t2.0\n10\t1\t1.5\n", 2, "expected 4 columns, got 3"),

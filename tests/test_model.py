@@ -67,6 +67,24 @@ def test_predict_ignores_the_future_and_does_not_retrace():
             np.testing.assert_array_equal(x, y)
 
 
+def test_memonet_output_scales_the_offsets_by_the_speed_scale_once_more():
+    """data.scale.memonet_output: world predictions = origin + s * (default - origin), with s
+    the per-sample scale (a constant here), for trajectories and intentions alike."""
+    base = config_lib.replace(tiny_config(), **{"data.scale": config_lib.ScaleConfig("constant", 0.0, 0.8)})
+    memo = config_lib.replace(base, **{"data.scale.memonet_output": True})
+    params = model.init_params(jax.random.key(0), base)
+    banks = _random_banks(base, jax.random.key(1))
+    b = random_batch(np.random.default_rng(0), n=base.data.max_neighbors)
+    ref = model.predict(params, banks, b, jax.random.key(5), base, 3)
+    got = model.predict(params, banks, b, jax.random.key(5), memo, 3)
+    o = np.asarray(b.obs)[:, -1]
+    np.testing.assert_allclose(np.asarray(got.traj), o[:, None, None] + 0.8 * (np.asarray(ref.traj) - o[:, None, None]),
+                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(got.intentions), o[:, None] + 0.8 * (np.asarray(ref.intentions) - o[:, None]),
+                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(np.asarray(got.probs), np.asarray(ref.probs))
+
+
 def test_invalid_bank_items_are_never_retrieved():
     cfg = tiny_config()
     params = model.init_params(jax.random.key(0), cfg)

@@ -54,6 +54,33 @@ def test_checkpoint_round_trip(trained, tmp_path):
     assert m2 == meta
 
 
+def test_exported_mirror_bank_extends_the_plain_bank(trained, tmp_path):
+    """memory.export_augment: the plain items come first and are kept as they are (the filter
+    is greedy in data order); the mirrored part's destinations are the mirror images of a
+    plain bank's, because eq. 9 only compares distances, which a mirror keeps."""
+    from dpiu_jax import config as config_lib
+    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    aug = config_lib.replace(cfg, **{"memory.export_augment": ("mirror",),
+                                     "memory.export_capacity": 2 * cfg.memory.capacity})
+    train, _ = loop.load_training_data(cfg, None)
+    plain, _ = loop.build_banks(cfg, params["ae"], train)
+    mirror_only, _ = loop.build_banks(cfg, params["ae"], train.mirrored())
+    ext, msgs = loop.export_banks(aug, params["ae"], train, banks)
+    assert len(msgs) == len(cfg.model.windows)
+    assert loop.export_banks(cfg, params["ae"], train, banks)[0] is banks
+    for p, m, e in zip(plain, mirror_only, ext):
+        n_p, n_m = int(np.asarray(p.valid).sum()), int(np.asarray(m.valid).sum())
+        assert e.keys.shape[0] == 2 * cfg.memory.capacity and n_p == n_m
+        np.testing.assert_allclose(np.asarray(e.keys)[:n_p], np.asarray(p.keys)[:n_p], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(m.dests)[:n_m] * [1, -1], np.asarray(p.dests)[:n_p],
+                                   rtol=1e-5, atol=1e-6)
+        assert n_p < int(np.asarray(e.valid).sum()) <= n_p + n_m
+    checkpoint.save_model(tmp_path, params, ext, dict(meta, config=config_lib.to_dict(aug)),
+                          cfg.memory.store_dtype)
+    cfg2, _, b2, _ = evaluation.load_checkpoint(tmp_path)
+    assert cfg2 == aug and b2[0].keys.shape[0] == 2 * cfg.memory.capacity
+
+
 class _Stop(Exception):
     pass
 

@@ -117,6 +117,16 @@ class Samples:
             identity=identity,
         )
 
+    def mirrored(self) -> "Samples":
+        """Mirror images (y -> -y for target and neighbours, past and future). Masked
+        neighbours stay zero. An involution: `s.mirrored().mirrored() == s`."""
+        flip = np.asarray([1.0, -1.0], np.float32)
+        identity = copy.deepcopy(self.identity)
+        if identity.pop("mirrored", False) is False:
+            identity["mirrored"] = True
+        return self._replace(obs=self.obs * flip, fut=self.fut * flip, nbr=self.nbr * flip,
+                             nbr_fut=self.nbr_fut * flip, identity=identity)
+
 
 def empty_arrays(t_obs: int, t_pred: int, max_neighbors: int) -> dict[str, np.ndarray]:
     """The `_ARRAYS` fields with zero rows."""

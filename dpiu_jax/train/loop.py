@@ -40,8 +40,25 @@ def load_training_data(cfg: Config, data_root):
     return train, val
 
 
-def empty_banks(cfg: Config) -> tuple:
+BANK_AUGMENTS = ("reverse", "mirror")
+
+
+def bank_samples(samples, augment: tuple[str, ...] = ()):
+    """The samples a memory bank is built from: `samples` plus, for each kind in `augment`
+    ('reverse': `Samples.reversed`, 'mirror': `Samples.mirrored`), a transformed copy of
+    everything so far (each kind doubles the set)."""
+    for kind in augment:
+        if kind not in BANK_AUGMENTS:
+            raise ValueError(f"unknown bank augmentation {kind!r}; expected one of {BANK_AUGMENTS}")
+        samples = concatenate([samples, samples.reversed() if kind == "reverse" else samples.mirrored()])
+    return samples
+
+
+def empty_banks(cfg: Config, exported: bool = False) -> tuple:
+    """Zero banks of the training-time shape, or (`exported`) of an exported model's."""
     f, cap = cfg.model.feat_dim, cfg.memory.capacity
+    if exported and cfg.memory.export_capacity:
+        cap = cfg.memory.export_capacity
     return tuple(memory.Bank(jnp.zeros((cap, 2 * f)), jnp.zeros((cap, f)), jnp.zeros((cap, 2)),
                              jnp.zeros((cap, 2)), jnp.zeros((cap,), bool)) for _ in cfg.model.windows)
 
@@ -97,6 +114,18 @@ def build_banks(cfg: Config, ae_params, samples, bank_features=None,
         banks.append(bank)
         msgs.append(f"scale {w}: {len(k)} -> {int(np.asarray(bank.valid).sum())}")
     return tuple(banks), msgs
+
+
+def export_banks(cfg: Config, ae_params, train, banks: tuple, bank_features=None
+                 ) -> tuple[tuple, list[str]]:
+    """The banks an exported model ships: the training-time `banks` themselves, or, when
+    `cfg.memory.export_augment` is set, banks rebuilt from `bank_samples(train, augment)` at
+    `cfg.memory.export_capacity` (MemoryConfig)."""
+    mc = cfg.memory
+    if not mc.export_augment:
+        return banks, []
+    return build_banks(cfg, ae_params, bank_samples(train, mc.export_augment), bank_features,
+                       capacity=mc.export_capacity or mc.capacity)
 
 
 class Trainer:
@@ -321,7 +350,11 @@ class Trainer:
 
     def export(self):
         meta = {k: self.meta[k] for k in ("config", "versions", "data", "best", "seconds", "step")}
-        checkpoint.save_model(self.workdir, best_params(self.run), self.run["banks"], meta,
+        banks, msgs = export_banks(self.cfg, self.run["ae_best"], self.train, self.run["banks"],
+                                   self.bank_features)
+        if msgs:
+            self.log("[export] bank of the exported model: " + ", ".join(msgs))
+        checkpoint.save_model(self.workdir, best_params(self.run), banks, meta,
                               self.cfg.memory.store_dtype)
         self.log(f"[export] model written to {checkpoint.model_dir_for_write(self.workdir)}")
 
