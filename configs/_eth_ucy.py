@@ -16,6 +16,8 @@ SCENE = {
 # (results/explore/bank_augment_<scene>.jsonl).
 EXPORT = {
     "zara1": dict(export_augment=("reverse",), export_capacity=65536),
+    "zara2": dict(export_augment=("reverse",), export_capacity=65536),
+    "univ": dict(export_augment=("mirror",)),
 }
 
 

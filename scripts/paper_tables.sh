@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every result table of the README from the shipped checkpoints, in one command (raw outputs
-# under results/; SKIP_HEADLINE=1 skips the Tables I-III / baseline evaluations):
+# under results/; SKIP_HEADLINE=1 skips the Tables I-III / baseline evaluations, SKIP_K=1 Table IV):
 #   Tables I-III - scripts/baselines.sh + scripts/evaluate_all.sh -> results/{baselines,models}/,
 #   Table IV  - SDD at K = 20, 14, 8, 2 (with the decline rates),
 #   Table VI  - ablations (multiscale, inclination, coarse-intention dropout; the KDE prior on
@@ -22,8 +22,10 @@ if [[ -z "${SKIP_HEADLINE:-}" ]]; then
   PY="$PY" bash scripts/baselines.sh "$ROOT"
   PY="$PY" bash scripts/evaluate_all.sh "$ROOT"
 fi
-"$PY" evaluate.py --data-root "$ROOT" --dataset sdd --checkpoint checkpoints/sdd --k 20 14 8 2 \
-    --json "$OUT/sdd_k.json" | tee "$OUT/sdd_k.txt"
+if [[ -z "${SKIP_K:-}" ]]; then
+  "$PY" evaluate.py --data-root "$ROOT" --dataset sdd --checkpoint checkpoints/sdd --k 20 14 8 2 \
+      --json "$OUT/sdd_k.json" | tee "$OUT/sdd_k.txt"
+fi
 
 declare -A VARIANT=(
   [no_multiscale]="--set intent.use_multiscale=False"

@@ -193,6 +193,39 @@ def tried_table():
     return "\n".join(rows) if found else "(no previous results)"
 
 
+def _jsonl(path):
+    p = Path(path)
+    return [json.loads(l) for l in p.read_text().splitlines()] if p.exists() else []
+
+
+def bank_table():
+    """Validation minFDE_20 against the memory: banks from part of the training samples
+    (results/explore/bank_size_<d>.jsonl) and banks doubled with transformed copies
+    (bank_augment_<d>.jsonl), both rebuilt around the same trained networks."""
+    import configs
+    cols = [("fraction", 0.25), ("fraction", 0.5), ("fraction", 0.75), ("aug", ("reverse",)),
+            ("aug", ("mirror",)), ("aug", ("reverse", "mirror"))]
+    rows = ["| dataset | all training samples | 25 % | 50 % | 75 % | + reversed | + mirrored | + both | shipped bank |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    found = False
+    for d in DATASETS:
+        recs = _jsonl(f"results/explore/bank_size_{d}.jsonl") + _jsonl(f"results/explore/bank_augment_{d}.jsonl")
+        plain = [r for r in recs if "minFDE_20" in r and "train_fraction" not in r and "bank_augment" not in r]
+        if not plain:
+            continue
+        found = True
+        base = plain[0]["minFDE_20"]
+        cells = []
+        for kind, v in cols:
+            hit = [r for r in recs if (r.get("train_fraction") == v if kind == "fraction"
+                                       else tuple(r.get("bank_augment", ())) == v and "bank_augment" in r)]
+            cells.append(f"{hit[0]['minFDE_20']:.3f} ({100 * (hit[0]['minFDE_20'] / base - 1):+.1f}%)"
+                         if hit else "-")
+        aug = configs.load(d).memory.export_augment
+        rows.append(f"| {d} | {base:.3f} | " + " | ".join(cells) + f" | {' + '.join(('training',) + aug)} |")
+    return "\n".join(rows) if found else "(not generated yet: run scripts/explore.sh)"
+
+
 def bench_table():
     p = Path("results/bench_sdd.json")
     if not p.exists():
@@ -221,7 +254,7 @@ def bench_table():
 
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
-          "bench": bench_table}
+          "bench": bench_table, "bank": bank_table}
 
 
 def main():
