@@ -20,6 +20,13 @@ EXPORT = {
     "univ": dict(export_augment=("mirror",)),
 }
 
+# Inference settings of eq. 12-14 chosen per split on validation (shipped models, exported banks;
+# results/explore/tune/): a 10x sharper inclination softmax (omega^r x 10, the same ratios) with
+# L^r = 120/180/240 as on SDD lowers the validation minFDE_20 of univ, zara1 and zara2 by
+# 1.5-2.0 % and raises eth and hotel's, which keep the paper's 320/400/480 and omega.
+UCY_INTENT = dict(omega=(8.0, 7.0, 6.0), num_retrieved=(120, 180, 240), prefilter=(150, 225, 300))
+INTENT = {"univ": UCY_INTENT, "zara1": UCY_INTENT, "zara2": UCY_INTENT}
+
 
 def eth_ucy_config(scene: str) -> Config:
     return Config(
@@ -28,8 +35,9 @@ def eth_ucy_config(scene: str) -> Config:
                         **SCENE[scene]),
         model=ModelConfig(),
         memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768, **EXPORT.get(scene, {})),
-        intent=IntentConfig(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
-                            kde_bandwidth=0.3, literal_bandwidth=0.05),
+        intent=IntentConfig(**{**dict(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
+                                      kde_bandwidth=0.3, literal_bandwidth=0.05),
+                               **INTENT.get(scene, {})}),
         train=TrainConfig(seed=1, batch_size=256, ae_epochs=12, addr_warm_epochs=1, addr_epochs=1,
                           gan_epochs=3, lr_schedule="cosine", addr_label_thresh=1.0, dest_noise=0.05,
                           ckpt_every_steps=200),

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The validation-only explorations quoted in the README ("What was tried") -> results/explore/
-# (the two training variants, width 64 and batch 64, are single train.py commands: first line
-# of results/explore/{w64,b64}_zara1.log)
+# (the training variants, width 64, batch 64 and rotation on zara1, are single train.py
+# commands: first line of results/explore/{w64,b64}_zara1.log, results/explore/rotate/zara1_rotate.log).
+# Several explorations ran on earlier checkpoints (before the bigger banks and the per-split
+# inference settings), as the README says; re-running them on the shipped ones gives other numbers.
 #   bash scripts/explore.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
@@ -60,4 +62,12 @@ for d in hotel eth; do
         --json "results/explore/memonet_scale/${d}_${split}_$m.json"
     done
   done
+done
+# Per-split inference settings on the shipped ETH-UCY models (configs/_eth_ucy.py INTENT)
+bash scripts/tune_inference.sh "$ROOT"
+# SDD (already L^r = 120/180/240): omega x 10 on validation
+for v in base w10; do
+  o=(); [ "$v" = w10 ] && o=(--set "intent.omega=(8.0, 7.0, 6.0)")
+  "$PY" evaluate.py --dataset sdd --data-root "$ROOT" --checkpoint checkpoints/sdd --k 20 --split val \
+    "${o[@]}" --json "results/explore/tune/sdd_$v.json" 2>&1 | grep -v -e '^WARNING' -e 'Warn'
 done

@@ -1,13 +1,14 @@
-"""Re-export a trained model with the memory banks of other `memory.export_*` settings
-(`MemoryConfig.export_augment`, `export_capacity`). The networks are copied unchanged; the
-banks are rebuilt from the training samples by `train.loop.export_banks`, the function
-`Trainer.export` uses, so the result equals a training run with those settings.
+"""Re-export a trained model with other settings that need no retraining: the memory banks of
+other `memory.export_*` settings (`MemoryConfig.export_augment`, `export_capacity`) and the
+inference settings `intent.*` (eq. 12-21). The networks are copied unchanged; where the
+memory settings change, the banks are rebuilt from the training samples by
+`train.loop.export_banks`, the function `Trainer.export` uses, otherwise they are copied too.
 
   python scripts/export_banks.py --checkpoint checkpoints/zara1 --data-root ../shared/data \\
       --set "memory.export_augment=('reverse',)" --set memory.export_capacity=65536 \\
       --out runs/zara1_export          # writes runs/zara1_export/model
   python scripts/export_banks.py --checkpoint runs/sdd --dataset sdd --out runs/sdd_export
-                                       # the memory.export_* settings of configs/sdd.py
+                                       # the memory.export_* and intent settings of configs/sdd.py
 """
 import argparse
 import ast
@@ -21,8 +22,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--data-root")
-    ap.add_argument("--set", action="append", default=[], metavar="memory.export_*=VALUE")
-    ap.add_argument("--dataset", help="take the memory.export_* settings from configs/<dataset>.py")
+    ap.add_argument("--set", action="append", default=[], metavar="memory.export_*|intent.*=VALUE")
+    ap.add_argument("--dataset", help="take the memory.export_* and intent settings from "
+                                      "configs/<dataset>.py")
     ap.add_argument("--out", required=True, help="workdir to write <out>/model into (must not hold one)")
     args = ap.parse_args()
     from dpiu_jax.cli import clear_errors
@@ -36,32 +38,40 @@ def main():
         overrides = {}
         for kv in args.set:
             k, _, v = kv.partition("=")
-            if not k.startswith("memory.export_"):
-                raise ValueError(f"--set {kv}: only memory.export_* settings can change "
-                                 "without retraining")
+            if not k.startswith(("memory.export_", "intent.")):
+                raise ValueError(f"--set {kv}: only memory.export_* and intent.* settings can "
+                                 "change without retraining")
             overrides[k] = ast.literal_eval(v)
         if args.dataset:
             import configs
-            mc = configs.load(args.dataset).memory
-            overrides.update({"memory.export_augment": mc.export_augment,
-                              "memory.export_capacity": mc.export_capacity})
+            ref = configs.load(args.dataset)
+            overrides.update({"memory.export_augment": ref.memory.export_augment,
+                              "memory.export_capacity": ref.memory.export_capacity,
+                              "intent": ref.intent})
         if checkpoint.model_dir_for_write(args.out).exists():
             raise FileExistsError(f"{checkpoint.model_dir_for_write(args.out)} exists; "
                                   "choose a new --out")
-        cfg, params, banks, meta = evaluation.load_checkpoint(args.checkpoint)
-        if cfg.memory.export_augment:
+        old, params, banks, meta = evaluation.load_checkpoint(args.checkpoint)
+        cfg = config_lib.replace(old, **overrides)
+        if cfg.memory == old.memory:
+            new_banks, msgs = banks, []
+        elif old.memory.export_augment:
             raise ValueError(f"{args.checkpoint} already ships an augmented bank; re-export "
-                             "from the training workdir instead")
-        cfg = config_lib.replace(cfg, **overrides)
-        train, _ = loop.load_training_data(cfg, args.data_root)
-        new_banks, msgs = loop.export_banks(cfg, params["ae"], train, banks)
+                             "its memory from the training workdir instead")
+        else:
+            train, _ = loop.load_training_data(cfg, args.data_root)
+            new_banks, msgs = loop.export_banks(cfg, params["ae"], train, banks)
         for r, bank in enumerate(new_banks):
             if int(np.asarray(bank.valid).sum()) < cfg.intent.prefilter[r]:
                 raise ValueError(f"scale {r}: the bank holds fewer items than the prefilter")
         meta = dict(meta, config=config_lib.to_dict(cfg),
                     exported_from=str(args.checkpoint), export_banks=msgs)
         checkpoint.save_model(args.out, params, new_banks, meta, cfg.memory.store_dtype)
-        print(f"[export] {checkpoint.model_dir_for_write(args.out)}: " + (", ".join(msgs) or "banks unchanged"))
+        changed = sorted(k for k, v in config_lib.to_dict(cfg.intent).items()
+                         if config_lib.to_dict(old.intent)[k] != v)
+        print(f"[export] {checkpoint.model_dir_for_write(args.out)}: "
+              + (", ".join(msgs) or "banks unchanged") + "; intent settings changed: "
+              + (", ".join(changed) or "none"))
 
 
 if __name__ == "__main__":

@@ -193,6 +193,11 @@ def tried_table():
     return "\n".join(rows) if found else "(no previous results)"
 
 
+def _load(path):
+    p = Path(path)
+    return json.loads(p.read_text()) if p.exists() else None
+
+
 def _jsonl(path):
     p = Path(path)
     return [json.loads(l) for l in p.read_text().splitlines()] if p.exists() else []
@@ -226,6 +231,30 @@ def bank_table():
     return "\n".join(rows) if found else "(not generated yet: run scripts/explore.sh)"
 
 
+TUNE = [("base", "paper (L^r 320/400/480, ω 0.8/0.7/0.6)"), ("w10", "ω × 10"),
+        ("n120", "L^r 120/180/240"), ("w10n120", "ω × 10, L^r 120/180/240")]
+
+
+def tune_table():
+    """Validation minFDE_20 of the shipped ETH-UCY models under the inference variants of
+    scripts/tune_inference.sh (results/explore/tune/<d>_<variant>.json)."""
+    import configs
+    rows = ["| dataset | " + " | ".join(name for _, name in TUNE) + " | shipped |",
+            "|---|" + "---:|" * len(TUNE) + "---|"]
+    for d in ETH:
+        got = {v: _load(f"results/explore/tune/{d}_{v}.json") for v, _ in TUNE}
+        if got["base"] is None:
+            continue
+        base = got["base"]["minFDE_20"]
+        cells = [f"{r['minFDE_20']:.4f}" + ("" if v == "base" else f" ({100 * (r['minFDE_20'] / base - 1):+.1f}%)")
+                 if r else "-" for (v, _), r in zip(TUNE, got.values())]
+        ic = configs.load(d).intent
+        ship = "paper" if ic.num_retrieved == (320, 400, 480) and ic.omega == (0.8, 0.7, 0.6) else \
+            f"L^r {'/'.join(map(str, ic.num_retrieved))}, ω {'/'.join(f'{w:g}' for w in ic.omega)}"
+        rows.append(f"| {d} | " + " | ".join(cells) + f" | {ship} |")
+    return "\n".join(rows) if len(rows) > 2 else "(not generated yet: run scripts/tune_inference.sh)"
+
+
 def bench_table():
     p = Path("results/bench_sdd.json")
     if not p.exists():
@@ -254,7 +283,8 @@ def bench_table():
 
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
-          "bench": bench_table, "bank": bank_table}
+          "bench": bench_table, "bank": bank_table,
+          "tune": tune_table}
 
 
 def main():
