@@ -163,3 +163,21 @@ def test_reexport_with_intent_settings_copies_networks_and_banks(trained, tmp_pa
     r = _run("scripts/export_banks.py", "--checkpoint", str(trained), "--out", str(tmp_path / "x"),
              "--set", "train.seed=3")
     assert r.returncode == 2 and "without retraining" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_checkpoint_data_files_stay_small(tmp_path):
+    """Three 6 MiB arrays are written into several OCDBT data files of about
+    checkpoint.DATA_FILE_BYTES, not one 18 MiB file, and restore exactly."""
+    import jax.numpy as jnp
+    rng = np.random.default_rng(0)           # random values: they do not compress
+    state = {f"a{i}": jnp.asarray(rng.standard_normal((768, 1024, 2), np.float32)) for i in range(3)}
+    m = checkpoint.Manager(tmp_path / "c")
+    m.save(1, state, {"k": 1})
+    files = [f for f in (tmp_path / "c").rglob("*") if f.is_file()]
+    big = [f.stat().st_size for f in files if f.stat().st_size > 1 << 20]
+    assert len(big) >= 2 and max(big) <= checkpoint.DATA_FILE_BYTES + (6 << 20)
+    got, meta = m.restore(state)
+    m.close()
+    assert meta == {"k": 1}
+    for k in state:
+        np.testing.assert_array_equal(np.asarray(got[k]), np.asarray(state[k]))

@@ -38,6 +38,9 @@ def _abstract(tree):
     return jax.tree.map(ocp.utils.to_shape_dtype_struct, tree)
 
 
+DATA_FILE_BYTES = 8 << 20
+
+
 class Manager:
     """Thin wrapper over `ocp.CheckpointManager` saving `Composite(state=..., meta=...)`."""
 
@@ -50,8 +53,11 @@ class Manager:
         return self._mngr.latest_step()
 
     def save(self, step: int, state: Any, meta: dict) -> None:
-        self._mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
-                                                      meta=ocp.args.JsonSave(meta)), force=True)
+        # OCDBT data files of at most ~DATA_FILE_BYTES each (a larger single array still gets
+        # its own file), so that no shipped checkpoint file grows with the bank size.
+        self._mngr.save(step, args=ocp.args.Composite(
+            state=ocp.args.PyTreeSave(state, ocdbt_target_data_file_size=DATA_FILE_BYTES),
+            meta=ocp.args.JsonSave(meta)), force=True)
         self._mngr.wait_until_finished()
 
     def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict]:
@@ -59,8 +65,11 @@ class Manager:
         if step is None:
             raise CheckpointError(f"{self.directory}: no checkpoint found")
         try:
+            abstract = _abstract(like)
             r = self._mngr.restore(step, args=ocp.args.Composite(
-                state=ocp.args.StandardRestore(_abstract(like)), meta=ocp.args.JsonRestore()))
+                state=ocp.args.PyTreeRestore(
+                    abstract, restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)),
+                meta=ocp.args.JsonRestore()))
         except Exception as e:  # orbax raises many types; report one clear error
             raise CheckpointError(
                 f"{self.directory}/{step}: cannot be read ({type(e).__name__}: {str(e)[:300]}). "
