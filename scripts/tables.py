@@ -193,11 +193,6 @@ def tried_table():
     return "\n".join(rows) if found else "(no previous results)"
 
 
-def _load(path):
-    p = Path(path)
-    return json.loads(p.read_text()) if p.exists() else None
-
-
 def _jsonl(path):
     p = Path(path)
     return [json.loads(l) for l in p.read_text().splitlines()] if p.exists() else []
@@ -241,8 +236,9 @@ def tune_table():
     import configs
     rows = ["| dataset | " + " | ".join(name for _, name in TUNE) + " | shipped |",
             "|---|" + "---:|" * len(TUNE) + "---|"]
+    runs = {v: load(f"explore/tune/*_{v}.json") for v, _ in TUNE}
     for d in ETH:
-        got = {v: _load(f"results/explore/tune/{d}_{v}.json") for v, _ in TUNE}
+        got = {v: runs[v].get(d) for v, _ in TUNE}
         if got["base"] is None:
             continue
         base = got["base"]["minFDE_20"]
