@@ -67,8 +67,8 @@ def main():
         meta = dict(meta, config=config_lib.to_dict(cfg),
                     exported_from=str(args.checkpoint), export_banks=msgs)
         checkpoint.save_model(args.out, params, new_banks, meta, cfg.memory.store_dtype)
-        changed = sorted(k for k, v in config_lib.to_dict(cfg.intent).items()
-                         if config_lib.to_dict(old.intent)[k] != v)
+        before = config_lib.to_dict(old.intent)
+        changed = sorted(k for k, v in config_lib.to_dict(cfg.intent).items() if before[k] != v)
         print(f"[export] {checkpoint.model_dir_for_write(args.out)}: "
               + (", ".join(msgs) or "banks unchanged") + "; intent settings changed: "
               + (", ".join(changed) or "none"))
