@@ -1,7 +1,13 @@
-# Two commands for a new user: `make demo` and `make test`. Each creates ./.venv first.
+# Two commands for a new user: `make demo` and `make test`. Each creates a venv first.
+# PY picks the interpreter (default python3); its exact tested versions come from
+# requirements/py3XX.txt (pip constraints), e.g. `PY=python3.12 make test` -> .venv312.
 PY ?= python3
-VENV := .venv
+PYVER := $(shell $(PY) -c 'import sys; print(f"{sys.version_info[0]}{sys.version_info[1]}")')
+VENV ?= $(if $(filter 311,$(PYVER)),.venv,.venv$(PYVER))
 BIN := $(VENV)/bin
+# 3.13 uses the 3.12 file (the same current releases); a newer Python installs unconstrained.
+CONSTRAINTS := $(firstword $(wildcard requirements/py$(PYVER).txt) $(if $(filter 313,$(PYVER)),requirements/py312.txt))
+PIP_C := $(if $(CONSTRAINTS),-c $(CONSTRAINTS))
 
 .PHONY: install install-test demo test bench clean
 
@@ -9,10 +15,10 @@ $(BIN)/python:
 	$(PY) -m venv $(VENV)
 
 install: $(BIN)/python
-	$(BIN)/pip install -q -e .
+	$(BIN)/pip install -q $(PIP_C) -e .
 
 install-test: $(BIN)/python
-	$(BIN)/pip install -q -e ".[test]"
+	$(BIN)/pip install -q $(PIP_C) -e ".[test]"
 
 demo: install
 	$(BIN)/python train.py
