@@ -1,6 +1,11 @@
-"""Per-dataset configs: `configs/<name>.py` defines `get_config() -> dpiu_jax.config.Config`."""
+"""Per-dataset configs: `configs/<name>.py` defines `get_config() -> dpiu_jax.config.Config`.
+
+In a checkout this folder is the package `configs`; an installed wheel carries it as
+`dpiu_jax.configs` (pyproject.toml), so the files import their helpers relatively.
+"""
 from __future__ import annotations
 
+import importlib
 import importlib.util
 from pathlib import Path
 
@@ -9,14 +14,19 @@ from dpiu_jax.config import Config
 CONFIG_DIR = Path(__file__).resolve().parent
 
 
+def names() -> list[str]:
+    return sorted(q.stem for q in CONFIG_DIR.glob("*.py") if not q.stem.startswith("_"))
+
+
 def load(name_or_path: str) -> Config:
-    """A config by dataset name (`sdd`) or by file path (`configs/sdd.py`)."""
+    """A config by dataset name (`sdd`) or by file path (`configs/sdd.py`, or any file)."""
     p = Path(name_or_path)
     if p.suffix != ".py":
         p = CONFIG_DIR / f"{name_or_path}.py"
     if not p.is_file():
-        names = sorted(q.stem for q in CONFIG_DIR.glob("*.py") if not q.stem.startswith("_"))
-        raise FileNotFoundError(f"no config {name_or_path!r}; available: {', '.join(names)}")
+        raise FileNotFoundError(f"no config {name_or_path!r}; available: {', '.join(names())}")
+    if p.resolve().parent == CONFIG_DIR:       # one of ours: import it as a submodule
+        return importlib.import_module(f"{__name__}.{p.stem}").get_config()
     spec = importlib.util.spec_from_file_location(f"dpiu_config_{p.stem}", p)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

@@ -1,5 +1,5 @@
 """ETH-UCY leave-one-out split 'zara2' (meters)."""
-from configs._eth_ucy import eth_ucy_config
+from ._eth_ucy import eth_ucy_config
 
 
 def get_config():

@@ -1,8 +1,9 @@
 """Speed benchmark of a trained DPIU model: latency, throughput, per-stage times, training
 step throughput, retrieval scaling and FLOP utilisation, written as one JSON record.
 
-    python benchmarks/run.py --dataset sdd --data-root ../shared/data \
+    dpiu-bench --dataset sdd --data-root ../shared/data \
         --checkpoint checkpoints/sdd --json results/bench_sdd.json
+    (or `python benchmarks/run.py ...` / `python -m dpiu_jax.bench ...` in a checkout)
 
 Every timing is taken after compilation (compile times are reported apart, in
 `compile_seconds`) and after a warm-up call; every call is synchronised with
@@ -21,9 +22,6 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:          # `python benchmarks/run.py` from anywhere
-    sys.path.insert(0, str(ROOT))
 
 K_DEFAULT = 20
 RETRIEVAL_QUERIES = 4096
@@ -295,11 +293,14 @@ def bench_retrieval(sizes, d, k, q, timeout):
     rows = []
     for m in sizes:
         repeats = 3 if m <= 100_000 else 1
-        cmd = [sys.executable, str(Path(__file__).resolve()), "--_retrieval-worker",
+        cmd = [sys.executable, "-m", "dpiu_jax.bench", "--_retrieval-worker",
                f"{m},{d},{k},{q},{repeats}"]
+        # the worker imports this package exactly as this process did (checkout or wheel)
+        pkg_parent = str(Path(__file__).resolve().parents[1])
+        path = os.pathsep.join(p for p in (pkg_parent, os.environ.get("PYTHONPATH")) if p)
         try:
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                               env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                               env=dict(os.environ, PYTHONPATH=path))
         except subprocess.TimeoutExpired:
             rows.append({"bank": m, "seconds": None, "peak_mb": None, "error": f"timeout {timeout}s"})
             continue

@@ -1,8 +1,11 @@
-"""Argument parsing and error reporting shared by train.py and evaluate.py."""
+"""The command lines: `dpiu-train` / `python train.py`, `dpiu-evaluate` / `python evaluate.py`,
+`dpiu-bench` / `python benchmarks/run.py`, and the error reporting they share."""
 from __future__ import annotations
 
+import argparse
 import sys
 from contextlib import contextmanager
+from pathlib import Path
 
 from dpiu_jax.data import DataError
 from dpiu_jax.train.checkpoint import CheckpointError
@@ -23,3 +26,153 @@ def clear_errors():
         print("interrupted; run the same command again to resume from the last checkpoint",
               file=sys.stderr)
         sys.exit(130)
+
+
+def load_config(name_or_path: str):
+    """A dataset config from the checkout's `configs/` or, in an installed wheel, `dpiu_jax.configs`."""
+    try:
+        from dpiu_jax import configs
+    except ImportError:
+        import configs
+    return configs.load(name_or_path)
+
+
+TRAIN_DOC = """Train DPIU: `python train.py --dataset sdd --data-root ../shared/data`.
+
+With no arguments it trains the built-in synthetic default into runs/synthetic.
+Re-running the same command resumes from the last checkpoint.
+"""
+
+EVALUATE_DOC = """Evaluate a trained DPIU model or a baseline on a dataset split.
+
+  python evaluate.py --k 20                                   # the latest run in runs/synthetic
+  python evaluate.py --dataset sdd --data-root ../shared/data --checkpoint checkpoints/sdd --k 20
+  python evaluate.py --dataset eth --data-root ../shared/data --baseline constant-velocity --k 1
+"""
+
+
+def train_main(argv=None):
+    ap = argparse.ArgumentParser(prog="dpiu-train", description=TRAIN_DOC, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", default="synthetic",
+                    help="eth, hotel, univ, zara1, zara2, sdd, apolloscape, synthetic")
+    ap.add_argument("--config", help="config file (default configs/<dataset>.py)")
+    ap.add_argument("--workdir", help="default runs/<dataset>")
+    ap.add_argument("--data-root", help="folder with eth_ucy/, sdd/, apolloscape/ (default $DPIU_DATA or ./data)")
+    ap.add_argument("--stage", choices=["ae", "bank", "addr_warm", "addr", "gan"],
+                    help="run only this stage (the earlier ones must be done)")
+    ap.add_argument("--seed", type=int, help="override train.seed")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a config field, e.g. --set train.ae_epochs=5 (repeatable)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    ap.add_argument("--tensorboard", action="store_true",
+                    help="also write TensorBoard scalars to <workdir>/tensorboard (extra 'tensorboard')")
+    ap.add_argument("--devices", type=int, default=1,
+                    help="data-parallel over this many devices (default 1; with several "
+                         "processes: all global devices)")
+    ap.add_argument("--coordinator", metavar="HOST:PORT",
+                    help="multi-process training: address of process 0 (jax.distributed)")
+    ap.add_argument("--num-processes", type=int, help="multi-process training: process count")
+    ap.add_argument("--process-id", type=int, help="multi-process training: this process's id")
+    args = ap.parse_args(argv)
+    with clear_errors():
+        from dpiu_jax.train import parallel
+        # before any other JAX operation
+        parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
+        import ast
+
+        from dpiu_jax import config as config_lib
+        from dpiu_jax.train.loop import train_and_evaluate
+
+        cfg = load_config(args.config or args.dataset)
+        if cfg.data.dataset != args.dataset and args.config is None:
+            raise ValueError(f"config for {args.dataset} names dataset {cfg.data.dataset}")
+        overrides = {}
+        for kv in args.set:
+            k, _, v = kv.partition("=")
+            try:
+                overrides[k] = ast.literal_eval(v)
+            except (ValueError, SyntaxError):
+                overrides[k] = v
+        if args.seed is not None:
+            overrides["train.seed"] = args.seed
+        if overrides:
+            cfg = config_lib.replace(cfg, **overrides)
+        workdir = args.workdir or f"runs/{cfg.name}"
+        import jax
+        n_dev = jax.device_count() if jax.process_count() > 1 else args.devices
+        mesh = parallel.make_mesh(n_dev) if n_dev > 1 or jax.process_count() > 1 else None
+        train_and_evaluate(cfg, workdir, args.data_root, stage=args.stage,
+                           progress=not args.no_progress, mesh=mesh, tensorboard=args.tensorboard)
+
+
+
+def evaluate_main(argv=None):
+    ap = argparse.ArgumentParser(prog="dpiu-evaluate", description=EVALUATE_DOC, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", choices=["eth", "hotel", "univ", "zara1", "zara2", "sdd", "apolloscape", "synthetic"])
+    ap.add_argument("--data-root", help="folder with eth_ucy/, sdd/, apolloscape/ (default $DPIU_DATA or ./data)")
+    ap.add_argument("--split", default="test", choices=["train", "val", "test"])
+    ap.add_argument("--k", type=int, nargs="+", default=[20], help="one or more K")
+    ap.add_argument("--checkpoint", help="model dir or training workdir (default runs/<dataset>)")
+    ap.add_argument("--baseline", choices=["constant-velocity"])
+    ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--plot", type=int, default=0, metavar="N", help="write PNGs of N scenes")
+    ap.add_argument("--plot-dir", default="results/plots")
+    ap.add_argument("--seed", type=int, help="evaluation key (default: the config's eval_seed)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override an inference setting, e.g. --set intent.use_prior=False")
+    args = ap.parse_args(argv)
+    with clear_errors():
+        import ast
+
+        from dpiu_jax import config as config_lib
+        from dpiu_jax import evaluation
+        from dpiu_jax.config import DataConfig
+        from dpiu_jax.data import UNITS, load_split
+
+        record = {}
+        if args.baseline:
+            dataset = args.dataset or "synthetic"
+            t = (6, 6) if dataset == "apolloscape" else (8, 12)
+            samples = load_split(dataset, args.split, args.data_root,
+                                 DataConfig(dataset=dataset, t_obs=t[0], t_pred=t[1]))
+            result = evaluation.evaluate_baseline(args.baseline, samples, args.k, t[1])
+            record["model"] = args.baseline
+        else:
+            ckpt = args.checkpoint or f"runs/{args.dataset or 'synthetic'}"
+            if not Path(ckpt).exists():
+                raise FileNotFoundError(
+                    f"no trained model at {ckpt}. Train one with `python train.py"
+                    f"{' --dataset ' + args.dataset if args.dataset else ''}` or pass "
+                    "--checkpoint checkpoints/<dataset> (shipped models)")
+            cfg, params, banks, meta = evaluation.load_checkpoint(ckpt)
+            overrides = {}
+            for kv in args.set:
+                k, _, v = kv.partition("=")
+                overrides[k] = ast.literal_eval(v)
+            if overrides:
+                cfg = config_lib.replace(cfg, **overrides)
+            dataset = cfg.data.dataset
+            if args.dataset and args.dataset != dataset:
+                raise ValueError(f"{ckpt} was trained on {dataset}, not {args.dataset}")
+            samples = load_split(dataset, args.split, args.data_root, cfg.data)
+            result, preds = evaluation.evaluate_model(cfg, params, banks, samples, args.k, args.seed)
+            record.update(model="dpiu", checkpoint=str(ckpt), overrides=args.set,
+                          eval_seed=cfg.train.eval_seed if args.seed is None else args.seed,
+                          trained_seconds=meta.get("seconds"))
+            if args.plot:
+                from dpiu_jax import viz
+                paths = viz.save_scenes(args.plot_dir, samples, preds[max(args.k)], args.plot,
+                                        f"{dataset}_{args.split}")
+                record["plots"] = paths
+        units = UNITS[dataset]
+        record = dict(dataset=dataset, split=args.split, n=len(samples), units=units, ks=args.k,
+                      **record, **result)
+        print(evaluation.format_line(dataset, args.split, len(samples), units, args.k, result))
+        if args.json:
+            evaluation.write_json(args.json, record)
+
+
+
+def bench_main(argv=None):
+    from dpiu_jax.bench import main
+    main(argv)
