@@ -7,6 +7,7 @@ Layout of a workdir:
 """
 from __future__ import annotations
 
+import hashlib
 import importlib.metadata
 import platform
 from pathlib import Path
@@ -14,6 +15,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import orbax.checkpoint as ocp
 
 
@@ -39,6 +41,32 @@ def _abstract(tree):
 
 
 DATA_FILE_BYTES = 8 << 20
+CHECKSUMS = "array_sha256"      # meta key: {array path: sha256 of its bytes, dtype and shape}
+
+
+def checksums(tree) -> dict[str, str]:
+    """sha256 of every array of a pytree, keyed by its path (`jax.tree_util.keystr`). The hash
+    covers dtype, shape and the C-order bytes, so any changed element, cast or reshape shows."""
+    out = {}
+    for path, leaf in jax.tree_util.tree_leaves_with_path(tree):
+        a = np.ascontiguousarray(np.asarray(leaf))
+        h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+        out[jax.tree_util.keystr(path)] = h.hexdigest()
+    return out
+
+
+def verify(where: str, tree, expected: dict[str, str]) -> None:
+    """Raise CheckpointError naming `where` and the first array whose checksum differs."""
+    got = checksums(tree)
+    missing = sorted(set(expected) - set(got))
+    if missing:
+        raise CheckpointError(f"{where}: array {missing[0]} recorded in the metadata is missing")
+    for name, digest in got.items():
+        if name in expected and expected[name] != digest:
+            raise CheckpointError(
+                f"{where}: array {name} is damaged (its sha256 differs from the one recorded "
+                "when it was saved); restore the checkpoint from a clean copy")
 
 
 class Manager:
@@ -53,6 +81,8 @@ class Manager:
         return self._mngr.latest_step()
 
     def save(self, step: int, state: Any, meta: dict) -> None:
+        """Save `state` with `meta` (JSON) plus the sha256 of every array (`CHECKSUMS`)."""
+        meta = {**meta, CHECKSUMS: checksums(state)}
         # OCDBT data files of at most ~DATA_FILE_BYTES each (a larger single array still gets
         # its own file), so that no shipped checkpoint file grows with the bank size.
         self._mngr.save(step, args=ocp.args.Composite(
@@ -74,16 +104,21 @@ class Manager:
             raise CheckpointError(
                 f"{self.directory}/{step}: cannot be read ({type(e).__name__}: {str(e)[:300]}). "
                 "It may be incomplete, from another config, or from an incompatible version.") from None
-        return r["state"], r["meta"]
+        meta = dict(r["meta"])
+        expected = meta.pop(CHECKSUMS, None)
+        if expected is not None:   # checkpoints written before checksums existed have none
+            verify(f"{self.directory}/{step}", r["state"], expected)
+        return r["state"], meta
 
     def restore_meta(self, step: int | None = None) -> dict:
         step = self.latest() if step is None else step
         if step is None:
             raise CheckpointError(f"{self.directory}: no checkpoint found")
         try:
-            return self._mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+            meta = self._mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
         except Exception as e:
             raise CheckpointError(f"{self.directory}/{step}: metadata cannot be read ({e})") from None
+        return {k: v for k, v in meta.items() if k != CHECKSUMS}
 
     def close(self) -> None:
         self._mngr.close()
@@ -133,5 +168,5 @@ def read_model_meta(path: str | Path) -> dict:
     return meta
 
 
-__all__ = ["CheckpointError", "Manager", "versions", "save_model", "load_model", "read_model_meta",
+__all__ = ["CheckpointError", "Manager", "versions", "checksums", "verify", "save_model", "load_model", "read_model_meta",
            "model_dir", "cast_banks"]

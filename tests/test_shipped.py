@@ -1,0 +1,77 @@
+"""The shipped checkpoints: each loads (checksums verified) and predicts on the current JAX stack;
+a damaged copy is refused with one error naming the checkpoint and the array."""
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dpiu_jax import model
+from dpiu_jax.data import iterate_batches, load_split
+from dpiu_jax.evaluation import load_checkpoint
+from dpiu_jax.train import checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted(p.name for p in (ROOT / "checkpoints").iterdir() if p.is_dir())
+
+
+def test_checksums_match_hashlib_and_see_every_change():
+    a = np.arange(12, dtype=np.float32).reshape(3, 4)
+    tree = {"w": a, "b": [np.zeros(2, np.int8)]}
+    sums = checkpoint.checksums(tree)
+    ref = hashlib.sha256(b"<f4(3, 4)" + a.tobytes()).hexdigest()
+    assert sums["['w']"] == ref
+    changed = a.copy()
+    changed[1, 2] += 1
+    for other in (changed, a.astype(np.float16), a.reshape(4, 3)):
+        assert checkpoint.checksums({"w": other})["['w']"] != ref
+    checkpoint.verify("x", tree, sums)              # intact: no error
+    with pytest.raises(checkpoint.CheckpointError, match=r"x: array \['w'\] is damaged"):
+        checkpoint.verify("x", {"w": changed, "b": tree["b"]}, sums)
+
+
+def test_shipped_checkpoints_record_checksums():
+    for d in SHIPPED:
+        raw = (checkpoint.model_dir(ROOT / "checkpoints" / d))
+        meta_files = list(raw.glob("*/meta/metadata"))
+        assert len(meta_files) == 1, d
+        assert checkpoint.CHECKSUMS in meta_files[0].read_text(), d
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_checkpoint_loads_and_predicts(name, data_root):
+    cfg, params, banks, meta = load_checkpoint(ROOT / "checkpoints" / name)
+    samples = load_split(cfg.data.dataset, "test", data_root, cfg.data)
+    batch = next(iterate_batches(samples, 8))
+    pred = jax.jit(model.predict, static_argnames=("cfg", "k"))(
+        params, banks, batch, jax.random.key(0), cfg=cfg, k=20)
+    b = batch.obs.shape[0]
+    assert pred.traj.shape == (b, 20, cfg.data.t_pred, 2)
+    assert np.isfinite(np.asarray(pred.traj)).all()
+    np.testing.assert_allclose(np.asarray(pred.probs).sum(-1), 1.0, rtol=1e-4)
+    # the last point of every trajectory is its intention (eq. 22), in world units
+    np.testing.assert_allclose(pred.traj[:, :, -1], pred.intentions, rtol=1e-4, atol=1e-3)
+
+
+def test_damaged_checkpoint_is_refused(tmp_path):
+    src = ROOT / "checkpoints" / "apolloscape"
+    dst = tmp_path / "apolloscape"
+    shutil.copytree(src, dst)
+    data_files = [p for p in dst.rglob("*") if p.is_file() and p.parent.name == "d"]
+    target = max(data_files, key=lambda p: p.stat().st_size)
+    raw = bytearray(target.read_bytes())
+    mid = len(raw) // 2
+    for i in range(mid, mid + 300):
+        raw[i] ^= 0x5A
+    target.write_bytes(bytes(raw))
+    with pytest.raises(checkpoint.CheckpointError) as e:
+        load_checkpoint(dst)
+    msg = str(e.value)
+    assert str(dst) in msg and "is damaged" in msg, msg
+    assert "['params']" in msg or "['banks']" in msg, msg          # names the array
+    load_checkpoint(src)                                         # the original still loads
