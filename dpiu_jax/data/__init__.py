@@ -52,7 +52,8 @@ def load_split(dataset: str, split: str, data_root: str | os.PathLike | None,
         return synthetic.load(split, cfg)
     root = Path(default_data_root() if data_root is None else data_root)
     if not root.is_dir():
-        raise DataError("data root not found (set --data-root or $DPIU_DATA)", root)
+        raise DataError("data root not found (set --data-root or $DPIU_DATA; get the data with "
+                        "`python -m dpiu_jax.data.download eth_ucy sdd apolloscape --to DIR`)", root)
     if dataset == "sdd":
         return sdd.load(split, root, cfg)
     if dataset == "apolloscape":

@@ -1,0 +1,278 @@
+"""Where each benchmark comes from, and the sha256 of every file it must unpack to.
+
+`SOURCES[dataset]` lists the downloads of one dataset (`download.py` fetches them in order);
+`SHA256[dataset]` maps every file of the finished `DATA_ROOT/<dataset>/` folder (path relative
+to it, posix) to its sha256. The finished folder holds exactly these files, nothing more:
+
+    eth_ucy/     {eth,hotel,univ,zara1,zara2}/{train,val,test}/*.txt, raw/{all_data,train,val}/*.txt
+    sdd/         trajnet_pixels/train/*.txt, trajnet_pixels/test_trajnet.pkl,
+                 trajnet_pixels/test/*.txt (made from the pickle, see `download.trajnet_texts`)
+    apolloscape/ prediction_train/result_<rec>_<part>_frame.txt, prediction_test/prediction_test.txt
+
+The sums are those of the reference copy: the "Files" tables of shared/data/*/README.md, plus
+the sha256 of the 17 shared `sdd/trajnet_pixels/test/*.txt` (which those tables do not list);
+`sdd/trajnet_meters/` is not part of the `--data-root` layout and is left out.
+tests/test_download.py rebuilds this manifest from shared/data and compares.
+
+The archives' own sha256 are not known (codeload builds its zips on the fly, so their bytes need
+not be stable); the per-file sums are what guarantee the content.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+GITHUB_ZIP = "https://codeload.github.com/{repo}/zip/{commit}"
+GITHUB_RAW = "https://raw.githubusercontent.com/{repo}/{commit}/{path}"
+
+ETH_UCY = ("abduallahmohamed/Social-STGCNN", "333d3a57b4d2705e129b21aefefa09c79b2b9ae1")
+SDD_TRAIN = ("xupei0610/SocialVAE", "e4cdddb7471839a8fe2a4e43caad9259c16db5f1")
+SDD_TEST = ("Gutianpei/MID", "3b61674bd4beb13dbd662ec3b95542911176189d")
+APOLLOSCAPE = ("huang-xx/TrafficPredict", "6be93625015ddd64f3e62a1f3d359b44cff6e9db")
+
+
+@dataclasses.dataclass(frozen=True)
+class Source:
+    """One download.
+
+    Attributes:
+      url: the public URL (the scheme and host are swapped for a mirror's, if one is given).
+      dest: a plain file: its path in the dataset folder. A zip: the folder its members go to.
+      zip_root: None for a plain file. For a zip, the member prefix to strip: a member
+        `<zip_root><rel>` becomes `<dest><rel>`; the empty string '' keeps only the base name.
+        Members whose target is not in the manifest are skipped.
+    """
+    url: str
+    dest: str
+    zip_root: str | None = None
+
+
+def _raw(repo_commit: tuple[str, str], path: str) -> str:
+    return GITHUB_RAW.format(repo=repo_commit[0], commit=repo_commit[1], path=path)
+
+
+# sha256sum format: "<sha256>  <path in the dataset folder>".
+_SUMS = {
+    "eth_ucy": """
+cf8d3fd342a15f409ebc2a1fc76b91a0f06390bd21f1e11410f3859331ab082b  eth/test/biwi_eth.txt
+f3f485043273e3d972efd73770df0021ec7d3d5135f60d2e2ca5809f68d6f104  eth/train/biwi_hotel_train.txt
+5b2ff1a334f4b3e8595e0ee898874b1795561db7bde97e90cbc4a1382c8c3d56  eth/train/crowds_zara01_train.txt
+9fd606341135d7d211c3af259c9eb2c25e4c7035efc43d3007ceeef6f954b247  eth/train/crowds_zara02_train.txt
+d38a0a6cd1e24adadbb3b15cac97b747e5c6ace2c59d457d805f38a4d91d5a03  eth/train/crowds_zara03_train.txt
+f41a0a63301e1c15104205c4a1540db477ddc3330ee2801a976d7b9fc238a63e  eth/train/students001_train.txt
+85fe6324e9a0b94acb21617eb0331f543fe5ebf0caee1e253794bca554f35daf  eth/train/students003_train.txt
+06866bea5c2f589094473371e9fb6b653c7af95e5f748434bc1024544c5e1c7a  eth/train/uni_examples_train.txt
+5c6026c5c6feb81295187e2e063d86197344428811ac2ae98a45bdfb5dfa79ed  eth/val/biwi_hotel_val.txt
+d5212e4e3289aa44365e5ce34a476ef2a4208c89bd6a29204ece097c7f33c157  eth/val/crowds_zara01_val.txt
+361949e5655814680e1185bdd23344932f7b6ccc0d7120c34b523495d0fc69f8  eth/val/crowds_zara02_val.txt
+60d464e21fd3851fab146ec3b35d0db4155b3c057f4b46050336eac59314f0f5  eth/val/crowds_zara03_val.txt
+dc8f3147820e80642903041b017292eb03ea5df81ffd2974b47a725d8ffeb394  eth/val/students001_val.txt
+b7aa6dcedba0e9036272dc363e2a25e6bb80d7485d75dcb3fff918ce01b10e24  eth/val/students003_val.txt
+436dfa865ffab37957e928e227a1b6cc836ab0e6b7652abbf5d06cdf5638dee4  eth/val/uni_examples_val.txt
+9caa771bb9153d6b809dd0916b6f86761b641e6bbb15e766c1de3133fbbb7fcf  hotel/test/biwi_hotel.txt
+7905d1337f8466c3ebcd80e8264158209370e939774a371d215491256128407e  hotel/train/biwi_eth_train.txt
+5b2ff1a334f4b3e8595e0ee898874b1795561db7bde97e90cbc4a1382c8c3d56  hotel/train/crowds_zara01_train.txt
+9fd606341135d7d211c3af259c9eb2c25e4c7035efc43d3007ceeef6f954b247  hotel/train/crowds_zara02_train.txt
+d38a0a6cd1e24adadbb3b15cac97b747e5c6ace2c59d457d805f38a4d91d5a03  hotel/train/crowds_zara03_train.txt
+f41a0a63301e1c15104205c4a1540db477ddc3330ee2801a976d7b9fc238a63e  hotel/train/students001_train.txt
+85fe6324e9a0b94acb21617eb0331f543fe5ebf0caee1e253794bca554f35daf  hotel/train/students003_train.txt
+06866bea5c2f589094473371e9fb6b653c7af95e5f748434bc1024544c5e1c7a  hotel/train/uni_examples_train.txt
+ed19f8ee52e024788658d70060c1452b991aa506b78ea649c74f79e075ad20b9  hotel/val/biwi_eth_val.txt
+d5212e4e3289aa44365e5ce34a476ef2a4208c89bd6a29204ece097c7f33c157  hotel/val/crowds_zara01_val.txt
+361949e5655814680e1185bdd23344932f7b6ccc0d7120c34b523495d0fc69f8  hotel/val/crowds_zara02_val.txt
+60d464e21fd3851fab146ec3b35d0db4155b3c057f4b46050336eac59314f0f5  hotel/val/crowds_zara03_val.txt
+dc8f3147820e80642903041b017292eb03ea5df81ffd2974b47a725d8ffeb394  hotel/val/students001_val.txt
+b7aa6dcedba0e9036272dc363e2a25e6bb80d7485d75dcb3fff918ce01b10e24  hotel/val/students003_val.txt
+436dfa865ffab37957e928e227a1b6cc836ab0e6b7652abbf5d06cdf5638dee4  hotel/val/uni_examples_val.txt
+cf8d3fd342a15f409ebc2a1fc76b91a0f06390bd21f1e11410f3859331ab082b  raw/all_data/biwi_eth.txt
+9caa771bb9153d6b809dd0916b6f86761b641e6bbb15e766c1de3133fbbb7fcf  raw/all_data/biwi_hotel.txt
+1147a1962a09abfb86f28c6cddcac862e095a0cf129b3016385b69eacdd09d85  raw/all_data/crowds_zara01.txt
+8a649d0f8c9ae75c87c4d23a85f892786b0aa30266e996c7be03e69dafff22ff  raw/all_data/crowds_zara02.txt
+16b3e899932c4baacd07f45013d5b921f90bc5a29eb2b0fe42f4d7c904ac3108  raw/all_data/crowds_zara03.txt
+a6d87f278d94136fe39b8be91555487a29ac77259ae403b9dba2d5c18caf7b5b  raw/all_data/students001.txt
+e25798b660634330aa89f8bb259425de720e84d0873902726c1d1f4ccff21d6c  raw/all_data/students003.txt
+61f432c0ab3070ed0ef150fbeabcd7baf839cab5495a46e6105bd747f0a092a7  raw/all_data/uni_examples.txt
+7905d1337f8466c3ebcd80e8264158209370e939774a371d215491256128407e  raw/train/biwi_eth_train.txt
+f3f485043273e3d972efd73770df0021ec7d3d5135f60d2e2ca5809f68d6f104  raw/train/biwi_hotel_train.txt
+5b2ff1a334f4b3e8595e0ee898874b1795561db7bde97e90cbc4a1382c8c3d56  raw/train/crowds_zara01_train.txt
+9fd606341135d7d211c3af259c9eb2c25e4c7035efc43d3007ceeef6f954b247  raw/train/crowds_zara02_train.txt
+d38a0a6cd1e24adadbb3b15cac97b747e5c6ace2c59d457d805f38a4d91d5a03  raw/train/crowds_zara03_train.txt
+f41a0a63301e1c15104205c4a1540db477ddc3330ee2801a976d7b9fc238a63e  raw/train/students001_train.txt
+85fe6324e9a0b94acb21617eb0331f543fe5ebf0caee1e253794bca554f35daf  raw/train/students003_train.txt
+06866bea5c2f589094473371e9fb6b653c7af95e5f748434bc1024544c5e1c7a  raw/train/uni_examples_train.txt
+ed19f8ee52e024788658d70060c1452b991aa506b78ea649c74f79e075ad20b9  raw/val/biwi_eth_val.txt
+5c6026c5c6feb81295187e2e063d86197344428811ac2ae98a45bdfb5dfa79ed  raw/val/biwi_hotel_val.txt
+d5212e4e3289aa44365e5ce34a476ef2a4208c89bd6a29204ece097c7f33c157  raw/val/crowds_zara01_val.txt
+361949e5655814680e1185bdd23344932f7b6ccc0d7120c34b523495d0fc69f8  raw/val/crowds_zara02_val.txt
+60d464e21fd3851fab146ec3b35d0db4155b3c057f4b46050336eac59314f0f5  raw/val/crowds_zara03_val.txt
+dc8f3147820e80642903041b017292eb03ea5df81ffd2974b47a725d8ffeb394  raw/val/students001_val.txt
+b7aa6dcedba0e9036272dc363e2a25e6bb80d7485d75dcb3fff918ce01b10e24  raw/val/students003_val.txt
+436dfa865ffab37957e928e227a1b6cc836ab0e6b7652abbf5d06cdf5638dee4  raw/val/uni_examples_val.txt
+a6d87f278d94136fe39b8be91555487a29ac77259ae403b9dba2d5c18caf7b5b  univ/test/students001.txt
+e25798b660634330aa89f8bb259425de720e84d0873902726c1d1f4ccff21d6c  univ/test/students003.txt
+7905d1337f8466c3ebcd80e8264158209370e939774a371d215491256128407e  univ/train/biwi_eth_train.txt
+f3f485043273e3d972efd73770df0021ec7d3d5135f60d2e2ca5809f68d6f104  univ/train/biwi_hotel_train.txt
+5b2ff1a334f4b3e8595e0ee898874b1795561db7bde97e90cbc4a1382c8c3d56  univ/train/crowds_zara01_train.txt
+9fd606341135d7d211c3af259c9eb2c25e4c7035efc43d3007ceeef6f954b247  univ/train/crowds_zara02_train.txt
+d38a0a6cd1e24adadbb3b15cac97b747e5c6ace2c59d457d805f38a4d91d5a03  univ/train/crowds_zara03_train.txt
+06866bea5c2f589094473371e9fb6b653c7af95e5f748434bc1024544c5e1c7a  univ/train/uni_examples_train.txt
+ed19f8ee52e024788658d70060c1452b991aa506b78ea649c74f79e075ad20b9  univ/val/biwi_eth_val.txt
+5c6026c5c6feb81295187e2e063d86197344428811ac2ae98a45bdfb5dfa79ed  univ/val/biwi_hotel_val.txt
+d5212e4e3289aa44365e5ce34a476ef2a4208c89bd6a29204ece097c7f33c157  univ/val/crowds_zara01_val.txt
+361949e5655814680e1185bdd23344932f7b6ccc0d7120c34b523495d0fc69f8  univ/val/crowds_zara02_val.txt
+60d464e21fd3851fab146ec3b35d0db4155b3c057f4b46050336eac59314f0f5  univ/val/crowds_zara03_val.txt
+436dfa865ffab37957e928e227a1b6cc836ab0e6b7652abbf5d06cdf5638dee4  univ/val/uni_examples_val.txt
+1147a1962a09abfb86f28c6cddcac862e095a0cf129b3016385b69eacdd09d85  zara1/test/crowds_zara01.txt
+7905d1337f8466c3ebcd80e8264158209370e939774a371d215491256128407e  zara1/train/biwi_eth_train.txt
+f3f485043273e3d972efd73770df0021ec7d3d5135f60d2e2ca5809f68d6f104  zara1/train/biwi_hotel_train.txt
+9fd606341135d7d211c3af259c9eb2c25e4c7035efc43d3007ceeef6f954b247  zara1/train/crowds_zara02_train.txt
+d38a0a6cd1e24adadbb3b15cac97b747e5c6ace2c59d457d805f38a4d91d5a03  zara1/train/crowds_zara03_train.txt
+f41a0a63301e1c15104205c4a1540db477ddc3330ee2801a976d7b9fc238a63e  zara1/train/students001_train.txt
+85fe6324e9a0b94acb21617eb0331f543fe5ebf0caee1e253794bca554f35daf  zara1/train/students003_train.txt
+06866bea5c2f589094473371e9fb6b653c7af95e5f748434bc1024544c5e1c7a  zara1/train/uni_examples_train.txt
+ed19f8ee52e024788658d70060c1452b991aa506b78ea649c74f79e075ad20b9  zara1/val/biwi_eth_val.txt
+5c6026c5c6feb81295187e2e063d86197344428811ac2ae98a45bdfb5dfa79ed  zara1/val/biwi_hotel_val.txt
+361949e5655814680e1185bdd23344932f7b6ccc0d7120c34b523495d0fc69f8  zara1/val/crowds_zara02_val.txt
+60d464e21fd3851fab146ec3b35d0db4155b3c057f4b46050336eac59314f0f5  zara1/val/crowds_zara03_val.txt
+dc8f3147820e80642903041b017292eb03ea5df81ffd2974b47a725d8ffeb394  zara1/val/students001_val.txt
+b7aa6dcedba0e9036272dc363e2a25e6bb80d7485d75dcb3fff918ce01b10e24  zara1/val/students003_val.txt
+436dfa865ffab37957e928e227a1b6cc836ab0e6b7652abbf5d06cdf5638dee4  zara1/val/uni_examples_val.txt
+8a649d0f8c9ae75c87c4d23a85f892786b0aa30266e996c7be03e69dafff22ff  zara2/test/crowds_zara02.txt
+7905d1337f8466c3ebcd80e8264158209370e939774a371d215491256128407e  zara2/train/biwi_eth_train.txt
+f3f485043273e3d972efd73770df0021ec7d3d5135f60d2e2ca5809f68d6f104  zara2/train/biwi_hotel_train.txt
+5b2ff1a334f4b3e8595e0ee898874b1795561db7bde97e90cbc4a1382c8c3d56  zara2/train/crowds_zara01_train.txt
+d38a0a6cd1e24adadbb3b15cac97b747e5c6ace2c59d457d805f38a4d91d5a03  zara2/train/crowds_zara03_train.txt
+f41a0a63301e1c15104205c4a1540db477ddc3330ee2801a976d7b9fc238a63e  zara2/train/students001_train.txt
+85fe6324e9a0b94acb21617eb0331f543fe5ebf0caee1e253794bca554f35daf  zara2/train/students003_train.txt
+06866bea5c2f589094473371e9fb6b653c7af95e5f748434bc1024544c5e1c7a  zara2/train/uni_examples_train.txt
+ed19f8ee52e024788658d70060c1452b991aa506b78ea649c74f79e075ad20b9  zara2/val/biwi_eth_val.txt
+5c6026c5c6feb81295187e2e063d86197344428811ac2ae98a45bdfb5dfa79ed  zara2/val/biwi_hotel_val.txt
+d5212e4e3289aa44365e5ce34a476ef2a4208c89bd6a29204ece097c7f33c157  zara2/val/crowds_zara01_val.txt
+60d464e21fd3851fab146ec3b35d0db4155b3c057f4b46050336eac59314f0f5  zara2/val/crowds_zara03_val.txt
+dc8f3147820e80642903041b017292eb03ea5df81ffd2974b47a725d8ffeb394  zara2/val/students001_val.txt
+b7aa6dcedba0e9036272dc363e2a25e6bb80d7485d75dcb3fff918ce01b10e24  zara2/val/students003_val.txt
+436dfa865ffab37957e928e227a1b6cc836ab0e6b7652abbf5d06cdf5638dee4  zara2/val/uni_examples_val.txt
+""",
+    "sdd": """
+b533bd0b0673f0ee41e32b45b47f10b926fcefb1649a19d18b4119a1fb803ac7  trajnet_pixels/test/coupa_0.txt
+7f8a428208fd9170980b49daa5a6978b3ac79cce07b5368d6e18e9715183872a  trajnet_pixels/test/coupa_1.txt
+81d7bab0f676a8f00d09efe8cc9e0ca628767a94ac186ec4c859d47682100636  trajnet_pixels/test/gates_2.txt
+874ab6b49895be3df7f86678b4864270d9493c1d67c9deef81a69781ef57dd5c  trajnet_pixels/test/hyang_0.txt
+2b981313b554edfe6de22f1fba60f0db1443864bf378981dda041301528ee9c1  trajnet_pixels/test/hyang_1.txt
+3c92566ad3522d42af6358335ce2cdadb1ce0602764c2a20e2f8a451768f598f  trajnet_pixels/test/hyang_3.txt
+54aea6ba383cb05bf33d7762e76dca6bd7d2e8a4fde43385edd0e056ace38faa  trajnet_pixels/test/hyang_8.txt
+76015d47ed3b5e6cd32939a194c0105c0ac46c1a66798759568ffa32583f45c9  trajnet_pixels/test/little_0.txt
+76b36ede33337546415f7386aa10b825d488db21bae0e7006c09f8ed0ad4e4da  trajnet_pixels/test/little_1.txt
+1fe598cd82aa4f84f67af19265d28a12b80d7aaa4ed18778a320240d9e9f6e22  trajnet_pixels/test/little_2.txt
+539f5ecde3285bf2ca575117588bc20856c83bef8c36c6aced6cfc308216b616  trajnet_pixels/test/little_3.txt
+261d49a328cc2f0acd1b1ce46388ff4210148b2f2dc8f211f2e693a9a4c15732  trajnet_pixels/test/nexus_5.txt
+4a2f83c5d24753e3abbf5dd9bcd9a0ffddbad0be2c0a5dd85c4dc7bd51a71e05  trajnet_pixels/test/nexus_6.txt
+cd84fb4345a50ef42725c45f2a0217d5b883fdf63f44ebdc3a461b0f6745a0ac  trajnet_pixels/test/quad_0.txt
+58f824f572ac99b0b0de4b961076cf10fe097cf88b5511c91a0bb52fe1c55224  trajnet_pixels/test/quad_1.txt
+8867b1d783e3b778c9f35dfea536bc2a5491731ec5730357ead52e4a658ebdcc  trajnet_pixels/test/quad_2.txt
+344abe49fff3101d3eaa3cb1c6cfd555f6b17ccc210aac089a769117121ffd27  trajnet_pixels/test/quad_3.txt
+211b26ddf40cf4337184ab6a699605a5403c89d1366d9517c1267e16aeb1d410  trajnet_pixels/test_trajnet.pkl
+65c2d1f9699fa0e6efcbcd4de517c8bfc3a3f2d2d6a2d2d7553a5d7fc662a51c  trajnet_pixels/train/bookstore_0.txt
+0fc4d8dbfe845bea46dfd82069fad4622906ae5bcfecdb880c5bdc2a5debe77d  trajnet_pixels/train/bookstore_1.txt
+07687219a616fee08d5fe56354d11be83152396d6409faf35522faba4bf9e91e  trajnet_pixels/train/bookstore_2.txt
+8364f21739f6b87898e60da9b16d3066a46d1efb7b0e5fdf866ce6892eef375f  trajnet_pixels/train/bookstore_3.txt
+0fb70c282aac8b7060a3ebc3d04cd56cd9fe23bd84e0bb01b2625d97093895cd  trajnet_pixels/train/coupa_3.txt
+88d1f949c27ea357a9b95ee32354fe24d2b7506ad42e95509a643d5456763a58  trajnet_pixels/train/deathCircle_0.txt
+d910fbfa2d1d81b8cb067a19d6e5ae4ec2762f12e57e9cb118b711bdbe4a53db  trajnet_pixels/train/deathCircle_1.txt
+1c45e30b96cb672fd471d118df9e238987c37c12e8d88c2cde3f035c10d37d87  trajnet_pixels/train/deathCircle_2.txt
+e939569766630827ed86add18c58f88cfa35dc4fffe387ec2ba494eca155d91b  trajnet_pixels/train/deathCircle_3.txt
+e19ca73a9638ab08584f867646f1ab87177ec57ed12ba22952e99d94eff4f0a4  trajnet_pixels/train/deathCircle_4.txt
+8bf39e0805cac62669326abbcecd73eb455d1a9e7d682371d36634b7a4fa8788  trajnet_pixels/train/gates_0.txt
+8f914e11bf083cc30d3400a06ede9c7e057a6cb2f570ce289cacd6d7fef18f25  trajnet_pixels/train/gates_1.txt
+0b376f6c4ed9973333420638390f75bb57153604e7c67a7ed76bedc2c9185197  trajnet_pixels/train/gates_3.txt
+cd1f010eb634dec4bb9c275fd9cf8c8155b192ea8b4db4dada873017330c039a  trajnet_pixels/train/gates_4.txt
+3e349e97b2ab8f909b3fa8b219c36c36f26219c02b70e0b49fbab06850013a73  trajnet_pixels/train/gates_5.txt
+c520e9eb76868be12f9d694223dc6fe716ec3399e08a9f8adea6b1c33857cfa6  trajnet_pixels/train/gates_6.txt
+138a9ec8b85127a894eb7aa5f1caf4040f59493137ef7eb9f8bd114d7c00b156  trajnet_pixels/train/gates_7.txt
+1376dd2f4b3ee5dd5343bfd49323aa223507dd60e5b9b2902b48f9bee41ebe02  trajnet_pixels/train/gates_8.txt
+3204d2d325ece7d4329db012b6eccba967478e7c93e15e067291818096db535d  trajnet_pixels/train/hyang_4.txt
+09bb191a71b4a298a28550e1f93df41aa9954a9b8120ae8d5b40064244fc6d05  trajnet_pixels/train/hyang_5.txt
+fc2110daed1108497608c58c02890721531522dd921554bd6e569d4f63a5c6f3  trajnet_pixels/train/hyang_6.txt
+80bc78efeac61e8532292a6034774406d2ac0dae5df72736f0ea0dda14dd41cd  trajnet_pixels/train/hyang_7.txt
+a09d582ee9cdd843056a1f293c277ea97aad438d3cd29c97db3f62be63a94429  trajnet_pixels/train/hyang_9.txt
+65175883559abf9672d5e0e86c83a62d8c838422da46a4fbcd18d9cb29580e23  trajnet_pixels/train/nexus_0.txt
+c207ba64b80474ea26afaccf5b227ebab14f6f6d63f3ff987ee202096a1f3f05  trajnet_pixels/train/nexus_1.txt
+2b0b97cdad64619b7109368da28a8beff183dfdf308d298f44158107cee6ac7a  trajnet_pixels/train/nexus_3.txt
+83b4bbfdbc22378587e3b8f1bbcea45ef4804cb29ec6855c93606e7509f87610  trajnet_pixels/train/nexus_4.txt
+9d4602f93ba99eb1c2938dea966909d622e61f0c5f98f6faa980567ff000a900  trajnet_pixels/train/nexus_7.txt
+35318cf4331d59769b287861b026ac2ba67afd28e6cdce7ba118890fe46cc21c  trajnet_pixels/train/nexus_8.txt
+af9fe7f2327ed1d5860ae728f86bf7b72c137b033ba7c2fa7157ff1bad9c5007  trajnet_pixels/train/nexus_9.txt
+""",
+    "apolloscape": """
+39db4add5f10e29ee616f3620471255bd10c000c4000781fe5127fc3110b73e2  prediction_test/prediction_test.txt
+173c5a0d6c3ac59ff237b086e8a36e9b2c3bac7679e37f7846ddf4165c18c582  prediction_train/result_9048_1_frame.txt
+41b457078f45f58cfeb5a1ac37d53b2c5352c2e22f4de64a0fd629003989fe76  prediction_train/result_9048_3_frame.txt
+2249b5d2b839e9ec4d6cedba45a47b8be95aa829795044f72d685afc63a9cae7  prediction_train/result_9048_4_frame.txt
+795745d0f058072368f81dc8ce55bff836a1ee29bc71058806dc358617c9e7f1  prediction_train/result_9049_3_frame.txt
+357c2d2fc721c1f971de1ec2c5d75448ffb6685b10ae49dd55dcd01ef4630e0d  prediction_train/result_9049_4_frame.txt
+99093c51c870759957891d6a2794378ecea3adc43c3e877c453776145923e779  prediction_train/result_9050_2_frame.txt
+5c72a277323c4b7e1201ae3d3d091dab590dac5dc384aa3cc3f1b047ba757e7b  prediction_train/result_9050_4_frame.txt
+1c59acb961c0f13b0f77653613c3335ccd7a2d4a51229b57af2e3483f6576ddd  prediction_train/result_9051_5_frame.txt
+851ee6b75b26fd444a46823ef93cb328543b443db22fed0474ce03a095248347  prediction_train/result_9051_7_frame.txt
+15e574dd7814ad2d58cf721d8d2bb2bd5bab19599db6f135863e7f7168735f88  prediction_train/result_9051_9_frame.txt
+8501b517ce2f0ace4a0b69c7f51d7a00b92e5d516ae1d360684a9e9176b16a75  prediction_train/result_9052_1_frame.txt
+9cb611db05e750b6d343676737a577d0fe093e9b8659f6402abf5e12333464fe  prediction_train/result_9052_3_frame.txt
+245ed2fe8a47ba735ce1b6f51d2d35d49fb04d2133558b7c95577f7093442d29  prediction_train/result_9052_5_frame.txt
+8d2a9c4792cd6822876a769d79ed1d27f7e5c0b7e1e41f392490d76bc4e92d2f  prediction_train/result_9052_9_frame.txt
+4af0d7455ad4ae6dabe5d4f34c0d69070be8cea5b78f6e79bd5843923fd73db4  prediction_train/result_9053_11_frame.txt
+bbf67812890b66ad46ae56beb48c2d98c38a40b3b2ca99bd31ca71c9a5ae7e85  prediction_train/result_9053_14_frame.txt
+f533aecadc621f74a8d80d47c7ae6d7c1a1f9116e78917e0e26990d8f4652f60  prediction_train/result_9053_2_frame.txt
+28a8f4a560260a420a47aeb610f4c54e740ebf8ca8e01da7af209f5d2a393f1e  prediction_train/result_9053_4_frame.txt
+567c84ee0127316b8d04dd73dd2d79084c23a797b13ba6bcce9eb14cba31becc  prediction_train/result_9053_7_frame.txt
+115163db5e0bfba0969c8c5afe3696da58779c43e193a3109797e9c2eb3226c4  prediction_train/result_9054_10_frame.txt
+f05e0e8478a792c5b562fbabb2a3fdda6f2d9ad7e5191d2b01bb1ecc5f968f88  prediction_train/result_9054_2_frame.txt
+ace598d6139903673d51a16dcc96c26c8e889b37d10657ea2026eeb5c0e6c937  prediction_train/result_9054_5_frame.txt
+1b69ef7e85dc68f4757316427fdd754a67ec8adbea17d97a461fb88e2de2e43f  prediction_train/result_9054_7_frame.txt
+091e8469f43210c47d380d90de4959ddd74ad97c9d8d4e4b2ab10230ab8a10e2  prediction_train/result_9054_9_frame.txt
+e3ec111909d2fa501bce9368611d2c905687564413fb130afec8a17d4b331fb5  prediction_train/result_9055_10_frame.txt
+d52270af108db3b08005f2a6d32193074eff9da1aaf1ab5de766fdf42f51a4a8  prediction_train/result_9055_1_frame.txt
+e788ef75a2c83436ff989b4eecd6cd7eae9dc63146d517a65f45972eed95217e  prediction_train/result_9055_4_frame.txt
+15c7f119640095d6bde9bc576b15606ab4401992a4a8cf3ae925c85d54e7854b  prediction_train/result_9055_6_frame.txt
+37ac54a019e5f5b42265b0281bcaaee3098be3ef3c53d3b589fda1037a9ae2a0  prediction_train/result_9055_8_frame.txt
+cf9e5597dc193ca3fe72dcc4fd32dba5cc63b70f82439812084e90891e20dcc0  prediction_train/result_9056_1_frame.txt
+e576c8fe7bd00e22d315abc4e5882e7d09745e1567b50b1c110b2d98761feb35  prediction_train/result_9056_9_frame.txt
+613b7e4ed489ccc4b3e17e4437dd8a1c4ca3712271181b8ba39cb814087dec15  prediction_train/result_9057_5_frame.txt
+dd16a052169b415c91921c787771a912f582735c1961da85b77a96f172c56d06  prediction_train/result_9057_6_frame.txt
+cdef400f48cba093fb97fa205d6cf238cc960ea8194dfcf66a726cc202c786c4  prediction_train/result_9057_9_frame.txt
+e821a53b6c69faa4fec0c185cf8b6864f1b2cf15e92b4cce5759c3795d535bd6  prediction_train/result_9058_5_frame.txt
+fd25c6ab3f616fb6e5e0b5c21950fbc481586081e6b5dd68866cadd557f41b2d  prediction_train/result_9058_6_frame.txt
+d317c8ddc273b0a3ed564789f68db43c1df2e13d3885a2a51cb448ae5ebea991  prediction_train/result_9059_1_frame.txt
+dc3c8cb2f79d1910f29b1151a737cc24cdd88737ec9c599015691856295dc1a5  prediction_train/result_9059_6_frame.txt
+e8bd44a01f7d8266a64d87250a220fd384d4cf4fd5eeb2d45346259737299f13  prediction_train/result_9059_8_frame.txt
+51b6dd0c214796369ddf4d1b4bab2d8c06f98f60d4d02979c0f2a4678e0eab54  prediction_train/result_9060_2_frame.txt
+c501e446088f3e08b708c35031bf64e0e0caba422575f765c586c3105bd0c823  prediction_train/result_9060_6_frame.txt
+f2d666f1da58bc53e974d0f3c9f586b6dcf2b64a8e34f6f2a9105486ee7a1b31  prediction_train/result_9060_9_frame.txt
+b9c0f4491b3fa7c5fbc768e96ec374c3005aa9a5ed6d6ad9e2020704e4f71e02  prediction_train/result_9061_1_frame.txt
+658c4637f2eec510b02ccef98de20e4a1e78e9dfd9af35b91be82424812aaf37  prediction_train/result_9061_7_frame.txt
+1ca79be9db66a0241374a37e465db94b78848b1427ff9ded0b73f002192e315e  prediction_train/result_9061_8_frame.txt
+6b16cffdc5099ca49700172e0ac21e2ea613a2d7f1636d47f407f8b58a211716  prediction_train/result_9062_3_frame.txt
+583752748462fe4aec68dba3c80245eb8d317b8f0188a10b31f06b3bbb092ad9  prediction_train/result_9062_8_frame.txt
+2cdf2c28b53b451f8caafd2e87786e06398cb17a55cb7e5335e8d95e977f0441  prediction_train/result_9063_11_frame.txt
+26f4898cdd9d5faee2d9d15fa6cc17b05af6e604e6ad805ba10751615919a693  prediction_train/result_9063_13_frame.txt
+3af4728cc4042188781f8e536f9a2fe969dfe2cb91fc853c8fe2d4047dc9bb1c  prediction_train/result_9063_3_frame.txt
+de7e7fd9ba3ff0f42fe0913c642b5fa78c4a82df3d6fea18a3b1d1543f491ec2  prediction_train/result_9063_5_frame.txt
+fbf768a649f2594d6117880631e018bcd5fdae2df7b9b050f0fd6b9159589ba7  prediction_train/result_9063_6_frame.txt
+6d968c4c1e32a0c8bcef0e8c2a1357ac8dacfa1105b9c3013e7ee9573f533a33  prediction_train/result_9063_7_frame.txt
+""",
+}
+SHA256: dict[str, dict[str, str]] = {
+    name: dict(reversed(line.split("  ", 1)) for line in text.strip().splitlines())
+    for name, text in _SUMS.items()}
+
+SOURCES: dict[str, tuple[Source, ...]] = {
+    "eth_ucy": (
+        Source(GITHUB_ZIP.format(repo=ETH_UCY[0], commit=ETH_UCY[1]), "",
+               zip_root=f"Social-STGCNN-{ETH_UCY[1]}/datasets/"),),
+    "sdd": tuple(
+        Source(_raw(SDD_TRAIN, "data/sdd/train/" + path.rsplit("/", 1)[1]), path)
+        for path in sorted(SHA256["sdd"]) if path.startswith("trajnet_pixels/train/")
+    ) + (Source(_raw(SDD_TEST, "raw_data/stanford/test_trajnet.pkl"),
+                "trajnet_pixels/test_trajnet.pkl"),),
+    "apolloscape": (
+        Source(_raw(APOLLOSCAPE, "data/prediction_train.zip"), "prediction_train/", zip_root=""),
+        Source(_raw(APOLLOSCAPE, "data/prediction_test.zip"), "prediction_test/", zip_root="")),
+}
