@@ -3,9 +3,9 @@
 softmax(-d^2 / 2 sigma^2) of their destination distance d to the truth; "all": the MemoNet
 pseudo-label regressed on every candidate, far ones towards 0) and report the validation
 intention minFDE_20 after every epoch at several prefilter widths (x the configured prefilter).
-The shipped networks are not changed. Output quoted in the README: results/explore/addr_listwise_zara1.jsonl
+The shipped networks are not changed. Output quoted in docs/experiments.md: results/explore/addr_listwise_zara1.jsonl
 
-  python scripts/addr_probe.py --checkpoint checkpoints/zara1 --data-root ../shared/data \
+  python experiments/addr_probe.py --checkpoint checkpoints/zara1 --data-root ../shared/data \
       --loss listwise --epochs 2 --lr 1e-3 --train-prefilter 1000 --eval-prefilter 1 2 4
 """
 import argparse

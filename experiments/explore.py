@@ -5,7 +5,7 @@ evaluates the validation split at K = 20 for every --variant (config overrides, 
 evaluate.py --set), and reports the oracle: the best of all decoded coarse intentions.
 One JSON line per run goes to stdout and to --out.
 
-  python scripts/explore.py --checkpoint checkpoints/sdd --data-root ../shared/data \\
+  python experiments/explore.py --checkpoint checkpoints/sdd --data-root ../shared/data \\
       --capacity 8192 16384 --variant "intent.kmeans_iters=30" \\
       --variant "intent.num_retrieved=(60, 90, 120);intent.prefilter=(200, 225, 300)" --out results/explore/sdd.jsonl
 """

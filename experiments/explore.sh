@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
-# The validation-only explorations quoted in the README ("What was tried") -> results/explore/
+# The validation-only explorations quoted in docs/experiments.md ("What was tried") -> results/explore/
 # (the training variants, width 64, batch 64 and rotation on zara1, are single train.py
 # commands: first line of results/explore/{w64,b64}_zara1.log, results/explore/rotate/zara1_rotate.log).
 # Several explorations ran on earlier checkpoints (before the bigger banks and the per-split
-# inference settings), as the README says; re-running them on the shipped ones gives other numbers.
-#   bash scripts/explore.sh [DATA_ROOT]
+# inference settings), as docs/experiments.md says; re-running them on the shipped ones gives other numbers.
+#   bash experiments/explore.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 PY=${PY:-.venv/bin/python}
 mkdir -p results/explore
-"$PY" scripts/explore.py --checkpoint checkpoints/sdd --data-root "$ROOT" --capacity 8192 16384 \
+"$PY" experiments/explore.py --checkpoint checkpoints/sdd --data-root "$ROOT" --capacity 8192 16384 \
   --variant "intent.kmeans_iters=30" \
   --variant "intent.omega=(2.4, 2.1, 1.8)" \
   --variant "intent.omega=(8.0, 7.0, 6.0)" \
@@ -23,7 +23,7 @@ mkdir -p results/explore
   --out results/explore/sdd.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
 # ETH-UCY: the number of retrieved items, dropout, inclination sharpness, one scale (zara1, hotel)
 for d in zara1 hotel; do
-  "$PY" scripts/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" \
+  "$PY" experiments/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" \
     --variant "intent.num_retrieved=(120, 180, 240);intent.prefilter=(150, 225, 300)" \
     --variant "intent.num_retrieved=(200, 250, 300);intent.prefilter=(250, 310, 375)" \
     --variant "intent.num_retrieved=(640, 800, 960);intent.prefilter=(800, 1000, 1200)" \
@@ -33,23 +33,23 @@ for d in zara1 hotel; do
     --out "results/explore/$d.jsonl" 2>&1 | grep -v -e '^WARNING' -e 'Warn'
 done
 # A retrained addresser (listwise pseudo-label over 1,000 raw-cosine candidates), zara1
-"$PY" scripts/addr_probe.py --checkpoint checkpoints/zara1 --data-root "$ROOT" --loss listwise \
+"$PY" experiments/addr_probe.py --checkpoint checkpoints/zara1 --data-root "$ROOT" --loss listwise \
   --epochs 2 --lr 1e-3 --train-prefilter 1000 --eval-prefilter 1 2.5 10 \
   --out results/explore/addr_listwise_zara1.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
 # Memory size: banks from a random 25/50/75 % of the training samples, and banks doubled with
 # time-reversed and/or mirrored copies (memory.export_augment is chosen from these)
 for d in zara1 sdd; do
-  "$PY" scripts/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" --train-fraction 0.25 0.5 0.75 \
+  "$PY" experiments/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" --train-fraction 0.25 0.5 0.75 \
     --out "results/explore/bank_size_$d.jsonl" 2>&1 | grep -v -e '^WARNING' -e 'Warn'
 done
 for d in zara1 hotel eth univ; do
-  "$PY" scripts/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" \
+  "$PY" experiments/explore.py --checkpoint "checkpoints/$d" --data-root "$ROOT" \
     --bank-augment reverse mirror reverse,mirror \
     --out "results/explore/bank_augment_$d.jsonl" 2>&1 | grep -v -e '^WARNING' -e 'Warn'
 done
-"$PY" scripts/explore.py --checkpoint checkpoints/zara2 --data-root "$ROOT" --bank-augment reverse \
+"$PY" experiments/explore.py --checkpoint checkpoints/zara2 --data-root "$ROOT" --bank-augment reverse \
   --out results/explore/bank_augment_zara2.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
-"$PY" scripts/explore.py --checkpoint checkpoints/sdd --data-root "$ROOT" --bank-augment mirror \
+"$PY" experiments/explore.py --checkpoint checkpoints/sdd --data-root "$ROOT" --bank-augment mirror \
   --out results/explore/bank_augment_sdd.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
 # MemoNet's ETH-UCY speed-scale output (data.scale.memonet_output): validation, and the test
 # split for the record (not used to choose; the validation split already rules it out)
@@ -64,7 +64,7 @@ for d in hotel eth; do
   done
 done
 # Per-split inference settings on the shipped ETH-UCY models (configs/_eth_ucy.py INTENT)
-bash scripts/tune_inference.sh "$ROOT"
+bash experiments/tune_inference.sh "$ROOT"
 # SDD (already L^r = 120/180/240): omega x 10 on validation
 for v in base w10; do
   o=(); [ "$v" = w10 ] && o=(--set "intent.omega=(8.0, 7.0, 6.0)")

@@ -3,7 +3,7 @@
 # shipped, exported banks included): the sharper inclination softmax (omega x 10), fewer coarse
 # intentions (L^r = 120/180/240, as on SDD), and both, against the paper's ETH-UCY settings -> results/explore/tune/<d>_<variant>.json.
 # A variant is adopted in configs/_eth_ucy.py where it lowers validation minFDE_20 by more than 1 %.
-#   bash scripts/tune_inference.sh [DATA_ROOT] [datasets...]
+#   bash experiments/tune_inference.sh [DATA_ROOT] [datasets...]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 shift || true

@@ -1,8 +1,12 @@
-"""Render the README's result tables from the committed JSON under results/ (nothing is
-typed in by hand) and write them between the README's markers.
+"""Render the result tables of README.md and docs/*.md from the committed JSON under results/
+(nothing is typed in by hand) and write them between their markers.
 
   python scripts/tables.py            # print every table
-  python scripts/tables.py --readme   # rewrite the <!-- table:NAME --> blocks of README.md
+  python scripts/tables.py --readme   # rewrite every <!-- table:NAME --> block, in whichever of
+                                      # README.md and docs/*.md holds it (alias: --write)
+
+Needs the project's environment (.venv/bin/python): Table IV uses dpiu_jax.metrics and
+several tables read configs/.
 """
 import json
 import re
@@ -223,7 +227,7 @@ def bank_table():
                          if hit else "-")
         aug = configs.load(d).memory.export_augment
         rows.append(f"| {d} | {base:.3f} | " + " | ".join(cells) + f" | {' + '.join(('training',) + aug)} |")
-    return "\n".join(rows) if found else "(not generated yet: run scripts/explore.sh)"
+    return "\n".join(rows) if found else "(not generated yet: run experiments/explore.sh)"
 
 
 TUNE = [("base", "paper (L^r 320/400/480, ω 0.8/0.7/0.6)"), ("w10", "ω × 10"),
@@ -232,7 +236,7 @@ TUNE = [("base", "paper (L^r 320/400/480, ω 0.8/0.7/0.6)"), ("w10", "ω × 10")
 
 def tune_table():
     """Validation minFDE_20 of the shipped ETH-UCY models under the inference variants of
-    scripts/tune_inference.sh (results/explore/tune/<d>_<variant>.json)."""
+    experiments/tune_inference.sh (results/explore/tune/<d>_<variant>.json)."""
     import configs
     rows = ["| dataset | " + " | ".join(name for _, name in TUNE) + " | shipped |",
             "|---|" + "---:|" * len(TUNE) + "---|"]
@@ -248,7 +252,7 @@ def tune_table():
         ship = "paper" if ic.num_retrieved == (320, 400, 480) and ic.omega == (0.8, 0.7, 0.6) else \
             f"L^r {'/'.join(map(str, ic.num_retrieved))}, ω {'/'.join(f'{w:g}' for w in ic.omega)}"
         rows.append(f"| {d} | " + " | ".join(cells) + f" | {ship} |")
-    return "\n".join(rows) if len(rows) > 2 else "(not generated yet: run scripts/tune_inference.sh)"
+    return "\n".join(rows) if len(rows) > 2 else "(not generated yet: run experiments/tune_inference.sh)"
 
 
 def bench_table():
@@ -277,21 +281,78 @@ def bench_table():
     return "\n".join(rows)
 
 
+def headline_table():
+    """The README's one table: this project against the DPIU paper, MemoNet and the
+    constant-velocity baseline, test splits (ADE / FDE; the protocol is in the README)."""
+    recs, cv = load("models/*.json"), load("baselines/cv_*.json")
+    rows = ["| dataset | units | test agents | this project, K = 20 | DPIU paper, K = 20 | MemoNet, K = 20 | constant velocity, K = 1 |",
+            "|---|---|---:|---|---|---|---|"]
+    pair = lambda af: f"{af[0]:.2f} / {af[1]:.2f}"
+    for d in DATASETS:
+        r, c = recs.get(d), cv.get(d)
+        ours = "{:.3f} / {:.3f}".format(*headline(r)) if r else "not trained yet"
+        n = r["n"] if r else (c["n"] if c else "")
+        units = (r or c or {}).get("units", "")
+        cvc = f"{c['minADE_1']:.3f} / {c['minFDE_1']:.3f}" if c else "-"
+        rows.append(f"| {d} | {units} | {n} | {ours} | {pair(PAPER[d])} | "
+                    f"{pair(MEMONET[d]) if d in MEMONET else '-'} | {cvc} |")
+    if all(d in recs for d in ETH):
+        a = sum(headline(recs[d])[0] for d in ETH) / 5
+        f = sum(headline(recs[d])[1] for d in ETH) / 5
+        cva = (f"{sum(cv[d]['minADE_1'] for d in ETH) / 5:.3f} / {sum(cv[d]['minFDE_1'] for d in ETH) / 5:.3f}"
+               if all(d in cv for d in ETH) else "-")
+        rows.append(f"| ETH-UCY average | m | | {a:.3f} / {f:.3f} | 0.18 / 0.32 | 0.21 / 0.35 | {cva} |")
+    return "\n".join(rows)
+
+
+def perf_table():
+    """The README's performance headline, from results/bench_sdd.json (docs/performance.md
+    has the full table)."""
+    p = Path("results/bench_sdd.json")
+    if not p.exists():
+        return "(not generated yet: run make bench)"
+    b = json.loads(p.read_text())
+    m = b.get("machine") or {}
+    comp = b["compile_seconds"]
+    if isinstance(comp, dict):
+        comp = max(comp.values())
+    rows = [f"| {b['dataset'].upper()} {b['split']} split, K = {b['k']}, `{b['checkpoint']}` | value |", "|---|---:|",
+            f"| batch-1 latency, median / p90 (ms) | {b['latency_ms_batch1_median']:.1f} / {b['latency_ms_batch1_p90']:.1f} |",
+            f"| whole test set, {b['agents']} agents in batches of {b['eval_batch_size']} (s) | {b['testset_seconds']:.2f} |",
+            f"| agents per second | {b['agents_per_second']:.0f} |",
+            f"| compilation, slowest function (s) | {comp:.1f} |"]
+    if m:
+        rows.append(f"| machine | {m.get('cpu', '?')}, {m.get('usable_cores', m.get('cores', '?'))} cores, "
+                    f"{m.get('backend', '?')}, jax {m.get('jax', '?')}, Python {m.get('python', '?')} |")
+    return "\n".join(rows)
+
+
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table,
-          "tune": tune_table}
+          "tune": tune_table, "headline": headline_table, "perf": perf_table}
+
+
+def doc_files():
+    """The files that may hold table markers: README.md and docs/*.md."""
+    return [Path("README.md")] + sorted(Path("docs").glob("*.md"))
 
 
 def main():
-    if "--readme" in sys.argv:
-        readme = Path("README.md")
-        text = readme.read_text()
+    if "--readme" in sys.argv or "--write" in sys.argv:
+        files = {p: p.read_text() for p in doc_files() if p.exists()}
         for name, fn in TABLES.items():
             pat = re.compile(rf"(<!-- table:{name} -->)\n.*?(<!-- /table:{name} -->)", re.S)
+            holders = [p for p, text in files.items() if pat.search(text)]
+            if not holders:
+                print(f"tables.py: no <!-- table:{name} --> block in README.md or docs/*.md", file=sys.stderr)
+                continue
             table = fn()
-            text = pat.sub(lambda m: m.group(1) + "\n" + table + "\n" + m.group(2), text)
-        readme.write_text(text)
+            for p in holders:
+                files[p] = pat.sub(lambda m: m.group(1) + "\n" + table + "\n" + m.group(2), files[p])
+        for p, text in files.items():
+            if p.read_text() != text:
+                p.write_text(text)
     else:
         for name, fn in TABLES.items():
             print(f"## {name}\n{fn()}\n")
