@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dpiu_jax import baselines, metrics, model
+from dpiu_jax import baselines, memory, metrics, model
 from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches
 from dpiu_jax.train import checkpoint, loop
@@ -19,14 +19,15 @@ EVAL_BATCH = 512
 
 
 def load_checkpoint(path, cfg_override: Config | None = None):
-    """(cfg, params, banks, meta) from a model directory or a training workdir."""
+    """(cfg, params, banks, meta) from a model directory or a training workdir. The banks
+    come without their padding rows (`memory.trim`: same predictions, less work)."""
     from dpiu_jax import config as config_lib
     meta = checkpoint.read_model_meta(path)
     cfg = cfg_override or config_lib.from_dict(meta["config"])
     like = model.init_params(jax.random.key(0), cfg)
     params, banks, meta = checkpoint.load_model(path, like, loop.empty_banks(cfg, exported=True),
                                                cfg.memory.store_dtype)
-    return cfg, params, banks, meta
+    return cfg, params, tuple(memory.trim(b) for b in banks), meta
 
 
 @functools.lru_cache(maxsize=None)

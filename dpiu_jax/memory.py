@@ -154,6 +154,28 @@ def build_bank(keys, values, starts, dests, theta_his: float, theta_des: float,
     return Bank(fit(keys), fit(values), fit(starts), fit(dests), jnp.asarray(valid))
 
 
+RETRIEVE_CHUNK = 8192
+
+
+def trim(bank: Bank, multiple: int = RETRIEVE_CHUNK) -> Bank:
+    """The bank without the padding chunks that hold no valid item, for inference (host-side).
+
+    The valid items of a `build_bank` bank are a prefix, so dropping whole trailing chunks of
+    `retrieve` (`multiple` rows) leaves every index and every score bit-identical: the kept
+    chunks are the same matmuls of the same shapes. [M, ...] -> [m, ...], m = the smallest
+    multiple of `multiple` that holds every valid item (M itself when M <= `multiple` or M is
+    not a multiple of it)."""
+    valid = np.asarray(bank.valid)
+    n = int(valid.sum())
+    m = valid.shape[0]
+    if not valid[:n].all():
+        raise ValueError("bank.valid is not a prefix; cannot trim the padding")
+    if m <= multiple or m % multiple:
+        return bank
+    keep = max(1, -(-n // multiple)) * multiple
+    return Bank(*(x[:keep] for x in bank))
+
+
 def gather(bank: Bank, indices: jax.Array) -> Bank:
     """Rows of every field of `bank` at `indices` (any shape [...]; result fields have shape
     [..., D]). Negative indices (the "no item" marker of `retrieve`) give row 0 with
@@ -175,7 +197,7 @@ def _normalize(x: jax.Array, eps: float = 1e-8) -> jax.Array:
 
 @functools.partial(jax.jit, static_argnames=("k", "chunk_size"))
 def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
-             chunk_size: int = 8192) -> tuple[jax.Array, jax.Array]:
+             chunk_size: int = RETRIEVE_CHUNK) -> tuple[jax.Array, jax.Array]:
     """Top-k cosine similarity of each query against a bank, computed in chunks over M.
 
     A `lax.scan` over `M // chunk_size` chunks (plus one static remainder chunk when

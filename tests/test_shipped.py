@@ -28,7 +28,7 @@ def test_checksums_match_hashlib_and_see_every_change():
     assert sums["['w']"] == ref
     changed = a.copy()
     changed[1, 2] += 1
-    for other in (changed, a.astype(np.float16), a.reshape(4, 3)):
+    for other in (changed, a.astype(np.float16), a.reshape(4, 3)):  # any element, cast, shape
         assert checkpoint.checksums({"w": other})["['w']"] != ref
     checkpoint.verify("x", tree, sums)              # intact: no error
     with pytest.raises(checkpoint.CheckpointError, match=r"x: array \['w'\] is damaged"):

@@ -46,10 +46,14 @@ CHECKSUMS = "array_sha256"      # meta key: {array path: sha256 of its bytes, dt
 
 def checksums(tree) -> dict[str, str]:
     """sha256 of every array of a pytree, keyed by its path (`jax.tree_util.keystr`). The hash
-    covers dtype, shape and the C-order bytes, so any changed element, cast or reshape shows."""
+    covers dtype, shape and the C-order bytes, so any changed element, float cast or reshape
+    shows; integer and bool arrays are hashed as int64 (their values, whatever their width)."""
     out = {}
     for path, leaf in jax.tree_util.tree_leaves_with_path(tree):
-        a = np.ascontiguousarray(np.asarray(leaf))
+        a = np.asarray(leaf)
+        if a.dtype.kind in "biu":   # integer counters may come back wider (Python int -> int64)
+            a = a.astype(np.int64)
+        a = np.ascontiguousarray(a)
         h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
         h.update(a.tobytes())
         out[jax.tree_util.keystr(path)] = h.hexdigest()
