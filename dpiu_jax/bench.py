@@ -8,6 +8,11 @@ step throughput, retrieval scaling and FLOP utilisation, written as one JSON rec
 Every timing is taken after compilation (compile times are reported apart, in
 `compile_seconds`) and after a warm-up call; every call is synchronised with
 `jax.block_until_ready`. `--quick` shrinks everything (a few calls, banks up to 1e4) for tests.
+The batch-1 latency goes through `dpiu_jax.Predictor`; `first_call_seconds` times fresh
+processes from start to first prediction, with an empty and then a filled compilation cache.
+`dpiu-bench` turns on the persistent compilation cache (`dpiu_jax.compile_cache`), so its
+compile_seconds are cache loads when the cache is warm (`compile_cache_dir` in the record);
+`python benchmarks/run.py` uses it only where JAX is told to (`JAX_COMPILATION_CACHE_DIR`).
 """
 from __future__ import annotations
 
@@ -103,17 +108,77 @@ def machine_info() -> dict:
 
 
 # ---------------------------------------------------------------------- the measurements
-def bench_batch1(cfg, params, banks, samples, k, calls, key):
-    """Latency of the whole pipeline (model.predict) on one agent, and its FLOPs."""
-    from dpiu_jax import model
+def bench_batch1(predictor, samples, k, calls, key):
+    """Latency of `Predictor.predict` on one agent (host-side padding, the jitted
+    model.predict, numpy outputs), of the jitted call alone, and the executable's FLOPs."""
     from dpiu_jax.data import batch_from_samples
+    p = predictor
+    one = (samples.obs[:1], samples.nbr[:1], samples.nbr_mask[:1])
+    fn = lambda *a: p.predict(*a, k=k, key=key)
+    t0 = time.perf_counter()
+    fn(*one)                                            # trace + compile + first call
+    comp_s = time.perf_counter() - t0
     b1 = batch_from_samples(samples, [0])
-    fn = functools.partial(model.predict, cfg=cfg, k=k)
-    compiled, comp_s = _compile(fn, params, banks, b1, key)
-    ts = _times(compiled, (params, banks, b1, key), calls, warmup=3)
+    compiled = p._predict.lower(p.params, p.banks, b1, key, k=k).compile()   # cached: no compile
+    ts = _times(fn, one, calls, warmup=3)
+    jit_ts = _times(compiled, (p.params, p.banks, b1, key), calls, warmup=1)
     return {"median_ms": 1e3 * _pct(ts, 50), "p90_ms": 1e3 * _pct(ts, 90),
             "min_ms": 1e3 * min(ts), "calls": len(ts), "compile_s": comp_s,
+            "jit_median_ms": 1e3 * _pct(jit_ts, 50), "traces": sum(p.traces.values()),
             "flops": _flops(compiled), "memory": _memory(compiled)}
+
+
+FIRST_CALL = """
+import json, sys, time
+t0 = time.time()
+import numpy as np
+from dpiu_jax import Predictor
+t1 = time.time()
+p = Predictor.load(sys.argv[1])
+t2 = time.time()
+a = np.load(sys.argv[2])
+out = p.predict(a["past"], a["nbr"], a["mask"], k=int(sys.argv[3]))
+np.asarray(out.trajectories)
+t3 = time.time()
+import jax
+print(json.dumps({"started": t0, "imported": t1, "loaded": t2, "predicted": t3,
+                  "cache_dir": jax.config.jax_compilation_cache_dir}))
+"""
+
+
+def bench_first_call(checkpoint, samples, k, timeout):
+    """Seconds from starting a fresh `python -c` (`from dpiu_jax import Predictor`,
+    `Predictor.load`, `predict` of one agent) to its first prediction: with an empty
+    compilation cache folder (cold), then again with the same, now filled folder (warm).
+    The folder is a temporary one (`DPIU_JAX_CACHE`), deleted afterwards."""
+    import tempfile
+
+    import numpy as np
+    pkg_parent = str(Path(__file__).resolve().parents[1])
+    drop = ("JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS",
+            "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES")
+    env = {n: v for n, v in os.environ.items() if n not in drop}
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (pkg_parent, env.get("PYTHONPATH")) if p)
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="dpiu-first-call-") as tmp:
+        cache = Path(tmp) / "jax-cache"
+        agent = Path(tmp) / "agent.npz"
+        np.savez(agent, past=samples.obs[:1], nbr=samples.nbr[:1], mask=samples.nbr_mask[:1])
+        env["DPIU_JAX_CACHE"] = str(cache)
+        for run in ("cold", "warm"):
+            t0 = time.time()
+            r = subprocess.run([sys.executable, "-c", FIRST_CALL, str(checkpoint), str(agent),
+                                str(k)], capture_output=True, text=True, timeout=timeout, env=env)
+            if r.returncode != 0:
+                raise RuntimeError(f"first-call subprocess failed: {(r.stderr or r.stdout)[-1000:]}")
+            t = json.loads(r.stdout.strip().splitlines()[-1])
+            files = [f for f in cache.rglob("*") if f.is_file()]
+            out[run] = {"seconds": t["predicted"] - t0, "start_and_import_s": t["imported"] - t0,
+                        "load_s": t["loaded"] - t["imported"],
+                        "predict_s": t["predicted"] - t["loaded"], "cache_entries": len(files),
+                        "cache_mb": sum(f.stat().st_size for f in files) / 2 ** 20}
+        out["cache_dir"] = t["cache_dir"]
+    return out
 
 
 def bench_testset(cfg, params, banks, samples, k):
@@ -338,6 +403,7 @@ def main(argv=None):
 
     from dpiu_jax import evaluation
     from dpiu_jax.data import load_split
+    from dpiu_jax.predictor import Predictor
 
     t_start = time.perf_counter()
     quick = args.quick
@@ -357,8 +423,9 @@ def main(argv=None):
     log = lambda s: print(f"[bench] {s}", file=sys.stderr, flush=True)
     log(f"{args.dataset}/{args.split}: {len(samples)} agents, K={k}, backend {jax.default_backend()}")
 
-    b1 = bench_batch1(cfg, params, banks, samples, k, calls, key)
-    log(f"batch 1: median {b1['median_ms']:.2f} ms, p90 {b1['p90_ms']:.2f} ms")
+    b1 = bench_batch1(Predictor(cfg, params, banks, meta), samples, k, calls, key)
+    log(f"batch 1 (Predictor.predict): median {b1['median_ms']:.2f} ms, p90 {b1['p90_ms']:.2f} ms"
+        f" (jitted call alone {b1['jit_median_ms']:.2f} ms)")
     ts = bench_testset(cfg, params, banks, samples, k)
     log(f"test split: {ts['seconds']:.3f} s, {ts['agents_per_second']:.1f} agents/s")
     st, st_comp = bench_stages(cfg, params, banks, samples, k, stage_calls, key)
@@ -371,6 +438,9 @@ def main(argv=None):
     rk = max(cfg.intent.prefilter)
     rt = bench_retrieval(sizes, d, rk, RETRIEVAL_QUERIES, timeout=300 if quick else 1800)
     log("retrieval: " + ", ".join(f"{r['bank']}: {r['seconds']}" for r in rt))
+    fc = bench_first_call(args.checkpoint, samples, k, timeout=600 if quick else 1800)
+    log(f"first call from a fresh process: cold {fc['cold']['seconds']:.1f} s, "
+        f"warm {fc['warm']['seconds']:.1f} s")
 
     flops = b1["flops"]
     aps = ts["agents_per_second"]
@@ -384,6 +454,12 @@ def main(argv=None):
         "latency_ms_batch1_p90": b1["p90_ms"],
         "latency_ms_batch1_min": b1["min_ms"],
         "latency_calls": b1["calls"],
+        "latency_ms_batch1_jit_median": b1["jit_median_ms"],
+        "latency_note": "latency_ms_batch1_*: Predictor.predict on one agent (padding, the "
+                        "jitted model.predict, numpy outputs); _jit_: the jitted call alone",
+        "first_call_seconds": {"cold": fc["cold"]["seconds"], "warm": fc["warm"]["seconds"]},
+        "first_call": fc,
+        "compile_cache_dir": jax.config.jax_compilation_cache_dir,
         "testset_seconds": ts["seconds"],
         "agents_per_second": aps,
         "eval_batch_size": ts["batch_size"],

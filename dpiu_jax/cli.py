@@ -7,6 +7,7 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
+from dpiu_jax import compile_cache
 from dpiu_jax.data import DataError
 from dpiu_jax.train.checkpoint import CheckpointError
 
@@ -75,6 +76,7 @@ def train_main(argv=None):
     ap.add_argument("--process-id", type=int, help="multi-process training: this process's id")
     args = ap.parse_args(argv)
     with clear_errors():
+        compile_cache.enable()
         from dpiu_jax.train import parallel
         # before any other JAX operation
         parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
@@ -122,6 +124,7 @@ def evaluate_main(argv=None):
                     help="override an inference setting, e.g. --set intent.use_prior=False")
     args = ap.parse_args(argv)
     with clear_errors():
+        compile_cache.enable()
         import ast
 
         from dpiu_jax import config as config_lib
@@ -174,5 +177,6 @@ def evaluate_main(argv=None):
 
 
 def bench_main(argv=None):
+    compile_cache.enable()
     from dpiu_jax.bench import main
     main(argv)

@@ -1,6 +1,11 @@
+import os
 from pathlib import Path
 
 import pytest
+
+# The command lines enable JAX's persistent compilation cache under ~/.cache; the tests' own
+# subprocesses must not write there (tests that need the cache pass a tmp folder).
+os.environ.setdefault("DPIU_JAX_CACHE", "0")
 
 _DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 

@@ -24,7 +24,8 @@ train_and_evaluate(cfg, sys.argv[1], progress=False)
 
 KEYS = ("latency_ms_batch1_median", "latency_ms_batch1_p90", "testset_seconds",
         "agents_per_second", "compile_seconds", "stages", "retrieval",
-        "train_samples_per_second", "flops_per_agent", "peak_flops", "machine", "command")
+        "train_samples_per_second", "flops_per_agent", "peak_flops", "machine", "command",
+        "first_call_seconds", "latency_ms_batch1_jit_median")
 STAGES = ("encoders", "retrieval", "retrieval_addressing_decoding", "intent_chain", "generator",
           "pipeline")
 TRAIN_STAGES = ("ae", "addr_warm", "addr", "gan")
@@ -59,6 +60,8 @@ def test_bench_quick(tmp_path):
         assert _pos(rec[k]), (k, rec[k])
     assert rec["latency_ms_batch1_p90"] >= rec["latency_ms_batch1_median"]
     assert rec["latency_calls"] >= 5
+    assert _pos(rec["first_call_seconds"]["cold"]) and _pos(rec["first_call_seconds"]["warm"])
+    assert rec["first_call"]["cache_dir"] and rec["first_call"]["cold"]["cache_entries"] > 0
     assert 0 < rec["flops_fraction"] < 1
     assert rec["agents"] > 0 and rec["k"] == 6          # test config: K capped at num_intentions
     assert rec["compile_seconds"] and all(_pos(v) for v in rec["compile_seconds"].values())

@@ -1,0 +1,137 @@
+"""`Predictor`: a trained model behind one call, in world units, at any number of agents.
+
+    from dpiu_jax import Predictor
+    p = Predictor.load("checkpoints/sdd")
+    out = p.predict(past, neighbours, neighbour_mask, k=20, key=jax.random.key(0))
+    out.trajectories, out.intentions, out.probabilities     # [N, k, T_pred, 2], [N, k, 2], [N, k]
+
+Agents are padded to fixed batch sizes (`BUCKETS`), so each (bucket, k) is traced and
+compiled once per Predictor; more than `BUCKETS[-1]` agents run as chunks of that size.
+"""
+from __future__ import annotations
+
+import collections
+import os
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from dpiu_jax import model
+from dpiu_jax.batch import Batch
+
+BUCKETS = (1, 8, 64, 512)
+
+
+class Forecast(NamedTuple):
+    """trajectories: [N, k, T_pred, 2] and intentions: [N, k, 2] in world units;
+    probabilities: [N, k], summing to 1 per agent, descending."""
+    trajectories: np.ndarray
+    intentions: np.ndarray
+    probabilities: np.ndarray
+
+
+def select_neighbours(past: np.ndarray, nbr: np.ndarray, mask: np.ndarray, n: int):
+    """Pad or cut the neighbour axis to n: [N, M, T, 2], [N, M] -> [N, n, T, 2], [N, n].
+
+    With M <= n the given order is kept and zero rows (mask False) are appended. With M > n
+    the n valid neighbours nearest to the target at the last observed step are kept, nearest
+    first, ties in the given order: the data loaders' rule (`data.windows.nearest_in_group`).
+    """
+    m = nbr.shape[1]
+    if m > n:
+        d = np.linalg.norm(nbr[:, :, -1] - past[:, None, -1], axis=-1)
+        idx = np.argsort(np.where(mask, d, np.inf), axis=1, kind="stable")[:, :n]
+        return np.take_along_axis(nbr, idx[:, :, None, None], 1), np.take_along_axis(mask, idx, 1)
+    pad = ((0, 0), (0, n - m))
+    return np.pad(nbr, pad + ((0, 0), (0, 0))), np.pad(mask, pad)
+
+
+class Predictor:
+    """A trained DPIU model (config, parameters, memory banks) for inference.
+
+    `predict` pads the agents to the next of `BUCKETS` (padding rows copy the first agent,
+    with `Batch.mask` False, and are dropped) and runs `model.predict` under one `jax.jit`;
+    `traces[(bucket, k)]` counts how often each shape was traced (1 after its first call).
+    Rows never interact and the random draws are row-separable (threefry keys and normals
+    are counter-based per element with `jax_threefry_partitionable`, JAX's default), so the
+    padding does not change the real rows: n <= 512 agents give, bit for bit, the first n
+    rows of `model.predict` (jitted, same key) on any batch of the bucket's size that starts
+    with them (tested on SDD). A batch of another size is another XLA program (and
+    `model.address` picks its W_m order from the shape): it agrees up to float round-off
+    (about 1e-4 px on SDD), which a flipped k-means or top-k decision can amplify.
+    """
+
+    def __init__(self, cfg, params, banks, meta: dict | None = None):
+        self.cfg, self.meta = cfg, meta or {}
+        self.params, self.banks = jax.device_put((params, banks))      # once, not every call
+        self.traces: collections.Counter = collections.Counter()
+
+        def predict(params, banks, batch, key, k):
+            self.traces[(batch.obs.shape[0], k)] += 1
+            return model.predict(params, banks, batch, key, cfg=cfg, k=k)
+        self._predict = jax.jit(predict, static_argnames="k")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, compile_cache: bool | str | os.PathLike = True
+             ) -> "Predictor":
+        """A model directory or training workdir (`evaluation.load_checkpoint`).
+
+        compile_cache: True turns on the persistent compilation cache
+        (`dpiu_jax.compile_cache.enable`: `$DPIU_JAX_CACHE`, else the user's cache folder),
+        a path puts it there, False leaves JAX's settings alone.
+        """
+        from dpiu_jax import compile_cache as cc
+        from dpiu_jax.evaluation import load_checkpoint
+        if compile_cache is not False:
+            cc.enable(None if compile_cache is True else compile_cache)
+        return cls(*load_checkpoint(path))
+
+    def predict(self, past, neighbours=None, neighbour_mask=None, *, k: int = 20,
+                key: jax.Array | None = None) -> Forecast:
+        """K futures per agent, in the units of the dataset files (meters or pixels).
+
+        Args:
+          past: [N, T_obs, 2] observed positions of the N target agents (T_obs = cfg.data.t_obs).
+          neighbours: [N, M, T_obs, 2] observed positions of each target's neighbours, on
+            the same time steps; None: no neighbours. Cut or padded to cfg.data.max_neighbors
+            (`select_neighbours`: the nearest at the last observed step when M is larger).
+          neighbour_mask: [N, M] bool, valid neighbours; None: those with finite positions.
+          k: futures per agent, 1 <= k <= cfg.intent.num_intentions.
+          key: PRNG key; None: `jax.random.key(cfg.train.eval_seed)`. Chunk c of
+            `BUCKETS[-1]` agents uses `key` for c = 0, else `jax.random.fold_in(key, c)`
+            (`evaluation.predict_split` folds in every batch index, 0 included).
+        Returns:
+          `Forecast` of numpy arrays: [N, k, T_pred, 2], [N, k, 2], [N, k].
+        """
+        d = self.cfg.data
+        obs = np.asarray(past, np.float32)
+        n = obs.shape[0] if obs.ndim == 3 else -1
+        if obs.shape != (n, d.t_obs, 2):
+            raise ValueError(f"past must be [N, {d.t_obs}, 2], got {obs.shape}")
+        nbr = (np.zeros((n, 0, d.t_obs, 2), np.float32) if neighbours is None
+               else np.asarray(neighbours, np.float32))
+        if nbr.ndim != 4 or nbr.shape[0] != n or nbr.shape[2:] != (d.t_obs, 2):
+            raise ValueError(f"neighbours must be [{n}, M, {d.t_obs}, 2], got {nbr.shape}")
+        mask = (np.isfinite(nbr).all((2, 3)) if neighbour_mask is None
+                else np.asarray(neighbour_mask, bool))
+        if mask.shape != nbr.shape[:2]:
+            raise ValueError(f"neighbour_mask must be {list(nbr.shape[:2])}, got {mask.shape}")
+        nbr = np.where(mask[:, :, None, None], np.nan_to_num(nbr), 0.0).astype(np.float32)
+        nbr, mask = select_neighbours(obs, nbr, mask, d.max_neighbors)
+        key = jax.random.key(self.cfg.train.eval_seed) if key is None else key
+        size, outs = BUCKETS[-1], []
+        for c, s in enumerate(range(0, n, size)):
+            m = min(size, n - s)
+            b = next(x for x in BUCKETS if x >= m)
+            rows = np.concatenate([np.arange(s, s + m), np.full(b - m, s)])
+            batch = Batch(obs=obs[rows], fut=np.zeros((b, d.t_pred, 2), np.float32),
+                          nbr=nbr[rows], nbr_mask=mask[rows], mask=np.arange(b) < m,
+                          agent_type=np.zeros(b, np.int32))
+            kc = key if c == 0 else jax.random.fold_in(key, c)
+            outs.append((m, self._predict(self.params, self.banks, batch, kc, k=int(k))))
+        if not outs:
+            return Forecast(np.zeros((0, k, d.t_pred, 2), np.float32),
+                            np.zeros((0, k, 2), np.float32), np.zeros((0, k), np.float32))
+        cat = lambda i: np.concatenate([np.asarray(o[i])[:m] for m, o in outs])
+        return Forecast(cat(0), cat(1), cat(2))
