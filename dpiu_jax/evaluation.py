@@ -24,9 +24,11 @@ def load_checkpoint(path, cfg_override: Config | None = None):
     from dpiu_jax import config as config_lib
     meta = checkpoint.read_model_meta(path)
     cfg = cfg_override or config_lib.from_dict(meta["config"])
-    like = model.init_params(jax.random.key(0), cfg)
+    # shapes only: running init_params eagerly costs hundreds of small compilations
+    like = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
     params, banks, meta = checkpoint.load_model(path, like, loop.empty_banks(cfg, exported=True),
                                                cfg.memory.store_dtype)
+    params = jax.device_put(params)
     return cfg, params, tuple(memory.trim(b) for b in banks), meta
 
 
