@@ -32,8 +32,19 @@ def load_checkpoint(path, cfg_override: Config | None = None):
     return cfg, params, tuple(memory.trim(b) for b in banks), meta
 
 
+def ready_banks(params, banks, cfg: Config) -> tuple:
+    """`model.prepare_banks` (jitted) unless the banks are ReadyBanks already."""
+    if isinstance(banks[0], model.ReadyBank):
+        return tuple(banks)
+    return _prepare(params, tuple(banks), cfg)
+
+
+_prepare = jax.jit(model.prepare_banks, static_argnames=("cfg",))
+
+
 @functools.lru_cache(maxsize=None)
 def _predict_fn(cfg: Config, k: int):
+    # banks may be memory.Bank or model.ReadyBank (one trace each)
     return jax.jit(functools.partial(model.predict, cfg=cfg, k=k))
 
 
@@ -41,6 +52,7 @@ def predict_split(cfg: Config, params, banks, samples, k: int, eval_seed: int | 
     """All predictions of a split with the fixed evaluation key: (traj [S, k, T, 2],
     intentions [S, k, 2], probs [S, k]) as numpy, and the seconds taken (after compilation)."""
     fn = _predict_fn(cfg, k)
+    banks = ready_banks(params, banks, cfg)
     key = jax.random.key(cfg.train.eval_seed if eval_seed is None else eval_seed)
     batches = list(iterate_batches(samples, EVAL_BATCH))
     jax.block_until_ready(fn(params, banks, batches[0], jax.random.fold_in(key, 0)))   # compile

@@ -195,6 +195,13 @@ def _normalize(x: jax.Array, eps: float = 1e-8) -> jax.Array:
     return x / jnp.maximum(jnp.linalg.norm(x, axis=-1, keepdims=True), eps)
 
 
+@jax.jit
+def unit(keys: jax.Array) -> jax.Array:
+    """Keys divided by their norms, as `retrieve` computes them: [M, D] -> [M, D] float32.
+    Precompute once and pass ``unit_keys=True`` to `retrieve`."""
+    return _normalize(keys)
+
+
 TOPK_BLOCK = 8
 
 
@@ -220,9 +227,9 @@ def block_top_k(x: jax.Array, k: int, block: int = TOPK_BLOCK) -> tuple[jax.Arra
     return top, jnp.take_along_axis(pos, j, axis=1)
 
 
-@functools.partial(jax.jit, static_argnames=("k", "chunk_size"))
+@functools.partial(jax.jit, static_argnames=("k", "chunk_size", "unit_keys"))
 def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
-             chunk_size: int = RETRIEVE_CHUNK) -> tuple[jax.Array, jax.Array]:
+             chunk_size: int = RETRIEVE_CHUNK, unit_keys: bool = False) -> tuple[jax.Array, jax.Array]:
     """Top-k cosine similarity of each query against a bank, computed in chunks over M.
 
     A `lax.scan` over `M // chunk_size` chunks (plus one static remainder chunk when
@@ -239,6 +246,7 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
     Args:
       queries: [B, D]; keys: [M, D]; valid: [M] bool; k: static (k <= M not required).
       chunk_size: static chunk length.
+      unit_keys: static; True when `keys` are already `unit(keys)` (skips normalising them).
 
     Returns:
       scores: [B, k] float32 cosine similarities, best first; indices: [B, k] int32.
@@ -251,7 +259,7 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
     neg = jnp.array(-jnp.inf, q.dtype)
 
     def chunk_sim(kc, vc):
-        sim = q @ _normalize(kc).T                                           # [B, c]
+        sim = q @ (kc if unit_keys else _normalize(kc)).T                    # [B, c]
         return jnp.where(vc[None, :], sim, neg)
 
     def merge(carry, kc, vc, start):

@@ -27,6 +27,17 @@ class Modules(NamedTuple):
     disc: Discriminator
 
 
+class ReadyBank(NamedTuple):
+    """One scale's bank with its query-independent work done once (`prepare_banks`), for
+    inference: unit_keys [M, 2F] (the keys divided by their norms, for the raw cosine),
+    mem_emb [M, D] (the addresser's memory half W_m of eq. 10 on every key), values [M, F],
+    valid [M]."""
+    unit_keys: jax.Array
+    mem_emb: jax.Array
+    values: jax.Array
+    valid: jax.Array
+
+
 class Prediction(NamedTuple):
     """traj: [B, K, T_pred, 2] world coordinates; intentions: [B, K, 2] world; probs: [B, K]."""
     traj: jax.Array
@@ -90,6 +101,17 @@ def address(addr: Addresser, p, q: jax.Array, bank_keys: jax.Array, cand: jax.Ar
     return cosine(eq[:, None], em)
 
 
+def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, ...]:
+    """The query-independent part of retrieval and addressing, once per model: a tuple of
+    `memory.Bank` -> a tuple of `ReadyBank`. `predict` and `coarse_intentions` accept either;
+    with ReadyBanks a call skips normalising the keys and W_m over the bank (batched SDD
+    predictions are bit-identical either way)."""
+    mods = modules(cfg)
+    return tuple(ReadyBank(memory.unit(b.keys),
+                           a.apply(p, b.keys, method=Addresser.embed_memory), b.values, b.valid)
+                 for a, p, b in zip(mods.addr, params["addr"], banks))
+
+
 def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
     """Eq. 10-11 per scale: raw-cosine prefilter, addresser re-ranking, decoding of the top L^r
     (D_int via `decode_dest`: the same parameters and results as `IntentionNet.decode`, up to
@@ -102,8 +124,14 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
     feats = encode(params, inputs, cfg)
     coarse, scores = [], []
     for r, (net, addr, bank, q) in enumerate(zip(mods.ae, mods.addr, banks, feats)):
-        _, cand = memory.retrieve(q, bank.keys, bank.valid, ic.prefilter[r])     # [B, P]
-        s = address(addr, params["addr"][r], q, bank.keys, cand)                 # [B, P]
+        if isinstance(bank, ReadyBank):
+            _, cand = memory.retrieve(q, bank.unit_keys, bank.valid, ic.prefilter[r],
+                                      unit_keys=True)                            # [B, P]
+            eq = addr.apply(params["addr"][r], q, method=Addresser.embed_query)  # [B, D]
+            s = cosine(eq[:, None], bank.mem_emb[jnp.maximum(cand, 0)])          # [B, P]
+        else:
+            _, cand = memory.retrieve(q, bank.keys, bank.valid, ic.prefilter[r])  # [B, P]
+            s = address(addr, params["addr"][r], q, bank.keys, cand)              # [B, P]
         s = jnp.where((cand >= 0) & bank.valid[cand], s, -jnp.inf)
         s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
         idx = jnp.take_along_axis(cand, j, 1)
@@ -151,5 +179,6 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
     return modules(cfg).disc.apply(params["disc"], jnp.concatenate([past, fut], 1))
 
 
-__all__ = ["Modules", "Prediction", "modules", "init_params", "encode", "coarse_intentions",
+__all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "encode",
+           "prepare_banks", "coarse_intentions",
            "generate", "predict", "intention_points", "discriminate", "cosine"]

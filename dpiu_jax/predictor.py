@@ -64,7 +64,10 @@ class Predictor:
 
     def __init__(self, cfg, params, banks, meta: dict | None = None):
         self.cfg, self.meta = cfg, meta or {}
-        self.params, self.banks = jax.device_put((params, banks))      # once, not every call
+        from dpiu_jax.evaluation import ready_banks
+        # once, not every call: on the device, the bank's query-independent work done
+        self.params = jax.device_put(params)
+        self.banks = ready_banks(self.params, jax.device_put(banks), cfg)
         self.traces: collections.Counter = collections.Counter()
 
         def predict(params, banks, batch, key, k):
