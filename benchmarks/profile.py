@@ -89,6 +89,12 @@ def profile(cfg, params, banks, batch, key, k, calls):
     row("generator", lambda p, f, i, kk: model.generate(p, f, i, kk, cfg), params, feats[0], ints, key)
     row("model.predict (the whole pipeline)",
         lambda p, bk, b, kk: model.predict(p, bk, b, kk, cfg=cfg, k=k), params, banks, batch, key)
+    if hasattr(model, "prepare_banks"):    # absent before the ReadyBank change
+        ready = model.prepare_banks(params, banks, cfg)
+        row("coarse_intentions with ReadyBanks (model.prepare_banks)",
+            lambda p, bk, i: model.coarse_intentions(p, bk, i, cfg)[:2], params, ready, inputs)
+        row("model.predict with ReadyBanks (what evaluate.py and Predictor run)",
+            lambda p, bk, b, kk: model.predict(p, bk, b, kk, cfg=cfg, k=k), params, ready, batch, key)
     return rows
 
 

@@ -202,31 +202,6 @@ def unit(keys: jax.Array) -> jax.Array:
     return _normalize(keys)
 
 
-TOPK_BLOCK = 8
-
-
-def block_top_k(x: jax.Array, k: int, block: int = TOPK_BLOCK) -> tuple[jax.Array, jax.Array]:
-    """Exactly ``jax.lax.top_k(x, k)`` for x [B, c] (values, positions; equal values in
-    position order), with two small top-ks instead of one over all c entries.
-
-    The row is cut into c / block blocks; the k blocks with the largest maxima (ties to the
-    lower block) hold every entry of the top k, ties included: a block holding a top-k
-    entry has a maximum at least the k-th value, fewer than k blocks exceed it, and among
-    blocks that equal it the lower ones hold the lower-position ties. Those blocks, in
-    position order, form [B, k * block] candidates for the second top k. Falls back to
-    `lax.top_k` when block does not divide c or there are fewer than 2k blocks.
-    """
-    b, c = x.shape
-    g = c // block
-    if c % block or g < 2 * k:
-        return jax.lax.top_k(x, k)
-    _, blk = jax.lax.top_k(x.reshape(b, g, block).max(-1), k)                   # [B, k]
-    blk = jnp.sort(blk, axis=1)
-    pos = (blk[:, :, None] * block + jnp.arange(block, dtype=blk.dtype)).reshape(b, k * block)
-    top, j = jax.lax.top_k(jnp.take_along_axis(x, pos, axis=1), k)
-    return top, jnp.take_along_axis(pos, j, axis=1)
-
-
 @functools.partial(jax.jit, static_argnames=("k", "chunk_size", "unit_keys"))
 def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
              chunk_size: int = RETRIEVE_CHUNK, unit_keys: bool = False) -> tuple[jax.Array, jax.Array]:
@@ -264,18 +239,16 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
 
     def merge(carry, kc, vc, start):
         best_s, best_i = carry
-        # The chunk's own top k (blocked, exact), then the top k of [running; chunk]: the
-        # running entries have lower bank indices and come first, so ties still go low.
-        c_s, c_pos = block_top_k(chunk_sim(kc, vc), min(k, kc.shape[0]))
-        all_s = jnp.concatenate([best_s, c_s], axis=1)                        # [B, 2k]
+        all_s = jnp.concatenate([best_s, chunk_sim(kc, vc)], axis=1)         # [B, k + c]
         top_s, pos = jax.lax.top_k(all_s, k)
+        # Indices from the top-k positions (no [B, k + c] index array): the first k
+        # positions are the running top-k, the rest are chunk rows.
         from_carry = jnp.take_along_axis(best_i, jnp.minimum(pos, k - 1), axis=1)
-        from_chunk = jnp.take_along_axis(c_pos, jnp.clip(pos - k, 0, c_pos.shape[1] - 1), axis=1)
-        top_i = jnp.where(pos < k, from_carry, start + from_chunk.astype(jnp.int32))
+        top_i = jnp.where(pos < k, from_carry, start + (pos - k).astype(jnp.int32))
         return top_s, jnp.where(jnp.isfinite(top_s), top_i, -1)
 
     if n_full == 1 and rem == 0 and k <= m:  # the whole bank is one chunk: one top-k
-        top_s, pos = block_top_k(chunk_sim(keys, valid), k)
+        top_s, pos = jax.lax.top_k(chunk_sim(keys, valid), k)
         return top_s, jnp.where(jnp.isfinite(top_s), pos.astype(jnp.int32), -1)
 
     carry = (jnp.full((b, k), neg), jnp.full((b, k), -1, jnp.int32))

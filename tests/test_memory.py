@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dpiu_jax.memory import Bank, block_top_k, build_bank, filter_redundant, gather, retrieve, trim
+from dpiu_jax.memory import Bank, build_bank, filter_redundant, gather, retrieve, trim
 from dpiu_jax import intent
 
 
@@ -137,27 +137,6 @@ def test_retrieve_memory_budget_at_scale():
     if mem is None:
         pytest.skip("memory analysis unavailable on this backend")
     assert mem.temp_size_in_bytes < 2 * 2 ** 30
-
-
-@pytest.mark.parametrize("ties", [False, True])
-def test_block_top_k_equals_a_stable_sort(ties):
-    """Against NumPy: the k largest in descending order, equal values in position order."""
-    rng = np.random.default_rng(1 + ties)
-    for c, k in [(64, 3), (800, 40), (8192, 300)]:
-        x = rng.normal(size=(4, c)).astype(np.float32)
-        if ties:
-            x = np.round(x * 2) / 2
-            x[:, rng.random(c) < 0.3] = -np.inf
-        order = np.argsort(-x, axis=1, kind="stable")[:, :k]
-        v, i = block_top_k(jnp.asarray(x), k)
-        want = np.take_along_axis(x, order, 1)
-        np.testing.assert_array_equal(np.asarray(v), want)
-        finite = np.isfinite(want)      # -inf entries (padding) come back as index -1 in retrieve
-        np.testing.assert_array_equal(np.asarray(i)[finite], order[finite])
-    # too few blocks: it is lax.top_k itself (whose tie order for large k/c is not positional)
-    x = jnp.asarray(rng.normal(size=(2, 48)), jnp.float32)
-    for a, b in zip(block_top_k(x, 30), jax.lax.top_k(x, 30)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_trim_keeps_retrieval_bit_identical():

@@ -2,6 +2,7 @@
 and run the README's library example there, outside the checkout, loading a checkpoint by path."""
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -13,9 +14,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def readme_example() -> str:
+def readme_example(heading: str = "### As a library") -> str:
     text = (ROOT / "README.md").read_text()
-    section = text.split("### As a library", 1)[1]
+    section = text.split(heading, 1)[1]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
@@ -57,6 +58,11 @@ def test_wheel_installs_and_runs_the_readme_example(tmp_path, data_root):
     r = run(str(py), "-c", code, cwd=work)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "ok (512, 20, 12, 2)" in r.stdout
+    online = readme_example("### Online use").replace('"checkpoints/sdd"', repr(str(ROOT / "checkpoints" / "sdd")))
+    r = run(str(py), "-c", online + "\nprint('ok', out.trajectories.shape)\n", cwd=work,
+            env={**os.environ, "DPIU_JAX_CACHE": str(tmp_path / "jax-cache")})
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "ok (3, 20, 12, 2)" in r.stdout
 
     for script in ("dpiu-train", "dpiu-evaluate", "dpiu-bench"):
         r = run(str(venv / "bin" / script), "--help", cwd=work)
