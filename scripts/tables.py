@@ -305,32 +305,101 @@ def headline_table():
     return "\n".join(rows)
 
 
+PECNET_TESTSET_SECONDS = 1.47   # issue 14: PECNet's own code on this machine and test set (not re-run here)
+
+
+def _bench(path):
+    p = Path(path)
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+def _slowest(comp):
+    return max(comp.values()) if isinstance(comp, dict) else comp
+
+
 def perf_table():
-    """The README's performance headline, from results/bench_sdd.json (docs/performance.md
-    has the full table)."""
-    p = Path("results/bench_sdd.json")
-    if not p.exists():
+    """The README's performance headline: results/bench_sdd.json beside the previous
+    benchmark (results/bench_sdd_before.json); docs/performance.md has the full table."""
+    b, old = _bench("results/bench_sdd.json"), _bench("results/bench_sdd_before.json")
+    if b is None:
         return "(not generated yet: run make bench)"
-    b = json.loads(p.read_text())
+    lat = lambda r: "{:.1f} / {:.1f}".format(r["latency_ms_batch1_median"], r["latency_ms_batch1_p90"])
+    test = lambda r: "{:.2f}".format(r["testset_seconds"])
+    aps = lambda r: "{:.0f}".format(r["agents_per_second"])
+    comp = lambda r: "{:.1f}".format(_slowest(r["compile_seconds"]))
+    prev = lambda f: f(old) if old else "-"
+    fc = b.get("first_call_seconds") or {}
+    first = "{:.1f} / {:.1f}".format(fc["cold"], fc["warm"]) if fc else "-"
+    rows = [f"| {b['dataset'].upper()} {b['split']} split, K = {b['k']}, `{b['checkpoint']}` | now | previous | target |",
+            "|---|---:|---:|---:|",
+            f"| batch-1 latency, median / p90 (ms) | {lat(b)} | {prev(lat)} | ≤ 6.5 |",
+            f"| whole test set, {b['agents']} agents in batches of {b['eval_batch_size']} (s) | {test(b)} | "
+            f"{prev(test)} | ≤ 3 (PECNet's code: {PECNET_TESTSET_SECONDS}) |",
+            f"| agents per second | {aps(b)} | {prev(aps)} | |",
+            f"| first prediction from a fresh process, cold / warm compilation cache (s) | {first} | - | warm ≤ 2 |",
+            f"| compilation, slowest function (s) | {comp(b)} | {prev(comp)} | |"]
     m = b.get("machine") or {}
-    comp = b["compile_seconds"]
-    if isinstance(comp, dict):
-        comp = max(comp.values())
-    rows = [f"| {b['dataset'].upper()} {b['split']} split, K = {b['k']}, `{b['checkpoint']}` | value |", "|---|---:|",
-            f"| batch-1 latency, median / p90 (ms) | {b['latency_ms_batch1_median']:.1f} / {b['latency_ms_batch1_p90']:.1f} |",
-            f"| whole test set, {b['agents']} agents in batches of {b['eval_batch_size']} (s) | {b['testset_seconds']:.2f} |",
-            f"| agents per second | {b['agents_per_second']:.0f} |",
-            f"| compilation, slowest function (s) | {comp:.1f} |"]
     if m:
         rows.append(f"| machine | {m.get('cpu', '?')}, {m.get('usable_cores', m.get('cores', '?'))} cores, "
-                    f"{m.get('backend', '?')}, jax {m.get('jax', '?')}, Python {m.get('python', '?')} |")
+                    f"{m.get('backend', '?')}, jax {m.get('jax', '?')}, Python {m.get('python', '?')} | | |")
+    return "\n".join(rows)
+
+
+def profile_table():
+    """Per-piece times of the pipeline (benchmarks/profile.py), before and after this round."""
+    now, old = _bench("results/profile/sdd.json"), _bench("results/profile/sdd_before.json")
+    if now is None:
+        return "(not generated yet: run benchmarks/profile.py)"
+    rows = ["| piece (SDD, `checkpoints/sdd`) | batch 512, before (ms) | batch 512, now (ms) | batch 1, before (ms) | batch 1, now (ms) |",
+            "|---|---:|---:|---:|---:|"]
+    o = (old or {}).get("ms", {})
+    n = now["ms"]
+    cell = lambda d, b, name: f"{d[f'batch_{b}'][name]:.2f}" if name in d.get(f"batch_{b}", {}) else "-"
+    for name in n["batch_512"]:
+        rows.append(f"| {name} | {cell(o, 512, name)} | {cell(n, 512, name)} | {cell(o, 1, name)} | {cell(n, 1, name)} |")
+    return "\n".join(rows)
+
+
+def py312_table():
+    """The headline metrics under the newer stack (results/models_py312/, Python 3.12 with
+    requirements/py312.txt) beside the shipped ones (results/models/, Python 3.11)."""
+    old, new = load("models/*.json"), load("models_py312/*.json")
+    if not new:
+        return "(not generated yet: run scripts/evaluate_py312.sh)"
+    rows = ["| dataset | Python 3.11 stack, ADE / FDE | Python 3.12 stack, ADE / FDE | change ADE / FDE |",
+            "|---|---|---|---|"]
+    for d in DATASETS:
+        if d in old and d in new:
+            a, b = headline(old[d]), headline(new[d])
+            rows.append(f"| {d} | {a[0]:.3f} / {a[1]:.3f} | {b[0]:.3f} / {b[1]:.3f} | "
+                        f"{100 * (b[0] / a[0] - 1):+.2f} % / {100 * (b[1] / a[1] - 1):+.2f} % |")
+    return "\n".join(rows)
+
+
+def compact_table():
+    """Checkpoint size and test metrics of compact bank formats (experiments/compact_banks.py)."""
+    recs = load("compact/*.json")
+    if not recs:
+        return "(not generated yet: run experiments/compact_banks.py)"
+    rows = ["| dataset | bank rows | today (MB) | float16, valid rows only (MB) | int8 + row scale (MB) | int8: change of ADE / FDE (headline protocol) |",
+            "|---|---:|---:|---:|---:|---|"]
+    for d in DATASETS:
+        if d not in recs:
+            continue
+        r = recs[d]
+        sz = r["sizes_mb"]
+        ade = "ADE_at_minFDE_20" if d == "sdd" else "minADE_20"
+        ch = r["relative_change"]
+        rows.append(f"| {d} | {sum(r['bank_rows'])} | {sz['today_mb']:.1f} | {sz['float16_valid_rows_mb']:.1f} | "
+                    f"{sz['int8_valid_rows_mb']:.1f} | {100 * ch[ade]:+.2f} % / {100 * ch['minFDE_20']:+.2f} % |")
     return "\n".join(rows)
 
 
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table,
-          "tune": tune_table, "headline": headline_table, "perf": perf_table}
+          "tune": tune_table, "headline": headline_table, "perf": perf_table,
+          "profile": profile_table, "py312": py312_table, "compact": compact_table}
 
 
 def doc_files():
