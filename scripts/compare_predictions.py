@@ -1,0 +1,44 @@
+"""Save or compare every test prediction of a checkpoint, to check that a code change is exact.
+
+    python scripts/compare_predictions.py sdd --save /tmp/ref_sdd.npz      # on the old code
+    python scripts/compare_predictions.py sdd --compare /tmp/ref_sdd.npz   # on the new code
+
+Prints the metrics and, with --compare, whether trajectories, intentions and probabilities are
+bit-identical (else the largest difference and how many agents differ).
+"""
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from dpiu_jax.data import load_split  # noqa: E402
+from dpiu_jax.evaluation import load_checkpoint, predict_split, scores  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("dataset")
+    ap.add_argument("--data-root", default="../shared/data")
+    ap.add_argument("--save")
+    ap.add_argument("--compare")
+    args = ap.parse_args()
+    cfg, params, banks, _ = load_checkpoint(f"checkpoints/{args.dataset}")
+    samples = load_split(args.dataset, "test", args.data_root, cfg.data)
+    (traj, ints, probs), sec = predict_split(cfg, params, banks, samples, 20)
+    print(args.dataset, f"{sec:.2f} s", scores(traj, samples.fut, 20))
+    got = {"traj": traj, "ints": ints, "probs": probs}
+    if args.save:
+        np.savez(args.save, **got)
+    if args.compare:
+        ref = np.load(args.compare)
+        for k, v in got.items():
+            diff = np.abs(ref[k] - v).reshape(len(v), -1).max(1)
+            print(f"  {k}: " + ("bit-identical" if np.array_equal(ref[k], v) else
+                                f"DIFFERENT, max {diff.max():.3g}, {int((diff > 0).sum())} agents"))
+
+
+if __name__ == "__main__":
+    main()
