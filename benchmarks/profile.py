@@ -12,26 +12,19 @@ the addresser (query and memory halves), the decoder of the L^r items, the inten
 from __future__ import annotations
 
 import argparse
-import functools
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def timed(fn, *args, calls=10):
-    import jax
-    c = jax.jit(fn).lower(*args).compile()
-    jax.block_until_ready(c(*args))
-    ts = []
-    for _ in range(calls):
-        t0 = time.perf_counter()
-        jax.block_until_ready(c(*args))
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(ts), c(*args)
+    """(median ms of `calls` calls after compilation and one warm-up, the output): the
+    benchmark's own helpers (`dpiu_jax.bench`)."""
+    from dpiu_jax.bench import _compile, _pct, _times
+    c, _ = _compile(fn, *args)
+    return 1e3 * _pct(_times(c, args, calls, warmup=1), 50), c(*args)
 
 
 def profile(cfg, params, banks, batch, key, k, calls):
