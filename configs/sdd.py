@@ -19,7 +19,7 @@ def get_config():
         name="sdd",
         data=DataConfig(dataset="sdd", t_obs=8, t_pred=12, max_neighbors=8, augment_reverse=True,
                         scale=ScaleConfig("constant", 0.0, 20.0)),
-        model=ModelConfig(),
+        model=ModelConfig(fused_encoders=True),
         memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=16384,
                             export_augment=("mirror",), export_capacity=32768),
         intent=IntentConfig(num_retrieved=(120, 180, 240), prefilter=(200, 225, 300),

@@ -25,6 +25,8 @@ import resource
 import subprocess
 import sys
 import time
+
+import numpy as np
 from pathlib import Path
 
 
@@ -254,7 +256,10 @@ def bench_stages(cfg, params, banks, samples, k, calls, key):
 
 
 def bench_train(cfg, params, banks, train_samples, steps):
-    """Samples/s of each stage's jitted step on real training batches, fresh states."""
+    """Samples/s of each stage's jitted step on real training batches, fresh states, called
+    as `train.loop.Trainer` calls it: the addresser and cGAN steps get their batch's
+    precomputed `stages.Frozen` rows (its one-off cost per stage is reported separately as
+    `frozen_features`, samples/s over the bench batches)."""
     import jax
 
     from dpiu_jax.data import iterate_batches
@@ -272,33 +277,41 @@ def bench_train(cfg, params, banks, train_samples, steps):
     run = loop.fresh_run(cfg)
     ae_params = params["ae"]
     key = jax.random.key(cfg.train.seed)
+    res, comp = {}, {}
 
-    def measure(name, step, state, extra, n_state):
+    ff = jax.jit(functools.partial(stages.frozen_features, cfg=cfg))
+    _block(ff(ae_params, banks, batches[0]))
+    t0 = time.perf_counter()
+    frozen = [jax.tree.map(np.asarray, ff(ae_params, banks, b)) for b in batches]
+    dt = time.perf_counter() - t0
+    res["frozen_features"] = {"samples_per_second": len(batches) * bs / dt, "batch_size": bs,
+                              "steps": len(batches), "note": "once per stage, not per step"}
+
+    def measure(step, state, extra, n_state, frozen_of):
         fn = jax.jit(step)
         b0 = batches[0]
         t0 = time.perf_counter()
-        c = fn.lower(*state, *extra, b0, key).compile()
+        c = fn.lower(*state, *extra, b0, key, *frozen_of(0)).compile()
         comp = time.perf_counter() - t0
-        st = c(*state, *extra, b0, key)[:n_state]        # warm-up step
+        st = c(*state, *extra, b0, key, *frozen_of(0))[:n_state]        # warm-up step
         _block(st)
         t0 = time.perf_counter()
         for i, b in enumerate(batches[1:steps + 1]):
-            st = c(*st, *extra, b, jax.random.fold_in(key, i))[:n_state]
+            st = c(*st, *extra, b, jax.random.fold_in(key, i), *frozen_of(i + 1))[:n_state]
         _block(st)
         dt = time.perf_counter() - t0
         return {"samples_per_second": steps * bs / dt, "ms_per_step": 1e3 * dt / steps,
                 "batch_size": bs, "steps": steps}, comp
 
-    res, comp = {}, {}
     res["ae"], comp["train_ae"] = measure(
-        "ae", functools.partial(stages.ae_step, cfg=cfg), (run["ae"],), (), 1)
+        functools.partial(stages.ae_step, cfg=cfg), (run["ae"],), (), 1, lambda i: ())
     for warm, name in ((True, "addr_warm"), (False, "addr")):
         res[name], comp[f"train_{name}"] = measure(
-            name, functools.partial(stages.addr_step, cfg=cfg, warm=warm), (run["addr"],),
-            (ae_params, banks), 1)
+            functools.partial(stages.addr_step, cfg=cfg, warm=warm), (run["addr"],),
+            (ae_params, banks), 1, lambda i: (frozen[i],))
     res["gan"], comp["train_gan"] = measure(
-        "gan", functools.partial(stages.gan_step, cfg=cfg), (run["gen"], run["disc"]),
-        (ae_params,), 2)
+        functools.partial(stages.gan_step, cfg=cfg), (run["gen"], run["disc"]),
+        (ae_params,), 2, lambda i: (stages.Frozen((frozen[i].query[0],), ()),))
     return res, comp
 
 
@@ -430,7 +443,12 @@ def main(argv=None):
     log(f"test split: {ts['seconds']:.3f} s, {ts['agents_per_second']:.1f} agents/s")
     st, st_comp = bench_stages(cfg, params, banks, samples, k, stage_calls, key)
     log("stages (ms/batch): " + ", ".join(f"{n} {v['ms_per_batch']:.2f}" for n, v in st.items()))
-    tr, tr_comp = bench_train(cfg, params, banks, train_samples, train_steps)
+    # training steps as a new training runs them: the dataset config's encoder flag
+    from dpiu_jax import config as config_lib
+    from dpiu_jax.cli import load_config
+    fused = load_config(args.dataset).model.fused_encoders
+    tr, tr_comp = bench_train(config_lib.replace(cfg, **{"model.fused_encoders": fused}), params,
+                              banks, train_samples, train_steps)
     log("train samples/s: " + ", ".join(f"{n} {v['samples_per_second']:.0f}" for n, v in tr.items()))
     pk = bench_peak_flops(1024 if quick else 4096, 3 if quick else 5)
     log(f"peak matmul: {pk['peak_flops'] / 1e9:.1f} GFLOP/s")

@@ -76,6 +76,10 @@ class ModelConfig:
       addresser_hidden: hidden sizes of the two addresser MLPs (eq. 10).
       noise_dim, gen_hidden, dest_embed, disc_hidden: the cGAN (eq. 22-26).
       two_stage: the residual second decoding stage of MemoNet's intent decoder.
+      fused_encoders: the social encoder runs as a pure function with row-split first layers
+        and only the target's last message round (`nn.encoders.social_encode`): the same
+        parameters and equations, equal up to float round-off, cheaper to train. False (the
+        default, and what checkpoints written before it read as) is the literal Linen forward.
     """
     windows: tuple[int, ...] = (8, 6, 4)
     feat_dim: int = 32
@@ -88,6 +92,7 @@ class ModelConfig:
     dest_embed: int = 16
     disc_hidden: int = 64
     two_stage: bool = True
+    fused_encoders: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,7 +180,11 @@ class TrainConfig:
       addr_label_thresh: distance of the addresser pseudo-label (SDD 80 px, ETH 1 m).
       dest_noise: std of the noise added to the GT endpoint that conditions the generator.
       adv_weight: weight of the adversarial term in the generator loss.
+      addr_batch_size: agents per step of the two addresser stages (0: batch_size). Larger
+        batches amortise W_m over the whole bank, which every addresser step embeds.
       eval_every: validate every this many epochs.
+      patience: stop a validated stage once this many epochs have passed since its best
+        validation score (0: always run all its epochs). The best state is kept either way.
       ckpt_every_steps: save a resumable checkpoint every this many steps.
       eval_seed: the fixed evaluation key.
     """
@@ -195,7 +204,9 @@ class TrainConfig:
     addr_label_thresh: float = 80.0
     dest_noise: float = 5.0
     adv_weight: float = 0.05
+    addr_batch_size: int = 0
     eval_every: int = 1
+    patience: int = 0
     ckpt_every_steps: int = 200
     eval_seed: int = 1234
 

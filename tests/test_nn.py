@@ -91,3 +91,27 @@ def test_fused_decode_dest_matches_module_decode():
             np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
         got = intention.decode_dest(net, p, key[:1], bank, idx[:1, :2], past[:1])   # B*L <= M
         np.testing.assert_allclose(got, want[:1, :2], rtol=1e-5, atol=1e-5)
+
+
+def test_fused_social_encoder_matches_the_linen_module():
+    """`SocialEncoder(fused=True)` (row-split first layers, target-only last round) equals the
+    literal module on the same parameters, values and gradients, for 0-2 rounds, with
+    padded neighbours."""
+    rng = np.random.default_rng(3)
+    past = jnp.asarray(rng.normal(size=(5, 6, 2)), jnp.float32)
+    nbr = jnp.asarray(rng.normal(size=(5, 4, 6, 2)), jnp.float32)
+    mask = jnp.asarray(rng.random((5, 4)) < 0.6)
+    for rounds in (0, 1, 2):
+        lit, fused = SocialEncoder(8, 4, rounds), SocialEncoder(8, 4, rounds, fused=True)
+        p = lit.init(jax.random.key(rounds), past, nbr, mask)
+        assert jax.tree.structure(p) == jax.tree.structure(fused.init(jax.random.key(rounds), past, nbr, mask))
+        np.testing.assert_allclose(fused.apply(p, past, nbr, mask), lit.apply(p, past, nbr, mask),
+                                   rtol=1e-5, atol=1e-6)
+        g_lit = jax.grad(lambda p: (lit.apply(p, past, nbr, mask) ** 2).sum())(p)
+        g_fused = jax.grad(lambda p: (fused.apply(p, past, nbr, mask) ** 2).sum())(p)
+        for a, b in zip(jax.tree.leaves(g_lit), jax.tree.leaves(g_fused)):
+            np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5)
+    x = jnp.asarray(rng.normal(size=(3, 2, 7, 2)), jnp.float32)
+    p = STEncoder(8, 4).init(jax.random.key(0), x)
+    np.testing.assert_allclose(STEncoder(8, 4, fused=True).apply(p, x), STEncoder(8, 4).apply(p, x),
+                               rtol=1e-6, atol=1e-6)

@@ -181,3 +181,50 @@ def test_checkpoint_data_files_stay_small(tmp_path):
     assert meta == {"k": 1}
     for k in state:
         np.testing.assert_array_equal(np.asarray(got[k]), np.asarray(state[k]))
+
+
+def test_patience_stops_a_stage_and_keeps_its_best(tmp_path):
+    """With train.patience = 2, a stage whose validation scores run 5, 4, 4.5, 4.6, ... stops
+    after epoch 4 (two epochs past the best, epoch 2) and keeps epoch 2's state."""
+    from dpiu_jax import config as config_lib
+    cfg = config_lib.replace(tiny_config(), **{"train.patience": 2})
+    tr = loop.Trainer(cfg, tmp_path, progress=False, log=lambda *_: None)
+    scores = iter([5.0, 4.0, 4.5, 4.6, 4.7, 4.8])
+    seen = []
+
+    def validate():
+        seen.append(tr.meta["epoch"])
+        tr.run["ae"] = tr.run["ae"].replace(step=tr.run["ae"].step + 1)   # a distinct state
+        return {"val_score": next(scores)}
+
+    tr._epochs("ae", 10, lambda batch, rows, key: 0.0, validate, "ae_best")
+    assert seen == [0, 1, 2, 3] and tr.meta["epoch"] == 4
+    assert tr.meta["best"]["ae"] == 4.0 and tr.meta["best_epoch"]["ae"] == 2
+
+
+def test_precomputed_frozen_features_give_the_same_addresser_and_gan_steps(trained):
+    """The trainer's per-split `Frozen` rows (queries + candidates computed once) give the
+    same addresser and cGAN updates as steps that encode and retrieve themselves."""
+    import functools
+
+    from dpiu_jax.data import batch_from_samples
+    from dpiu_jax.train import stages
+    cfg, params, banks, _ = evaluation.load_checkpoint(trained)
+    samples = load_split("synthetic", "train", None, cfg.data)
+    batch = batch_from_samples(samples, np.arange(3, 3 + cfg.train.batch_size) % len(samples),
+                               cfg.train.batch_size)
+    key = jax.random.key(4)
+    run = loop.fresh_run(cfg)
+    frozen = jax.jit(functools.partial(stages.frozen_features, cfg=cfg))(params["ae"], banks, batch)
+    for warm in (True, False):
+        step = jax.jit(functools.partial(stages.addr_step, cfg=cfg, warm=warm))
+        (s1, l1), (s2, l2) = (step(run["addr"], params["ae"], banks, batch, key, fr)
+                              for fr in (None, frozen))
+        np.testing.assert_allclose(l1, l2, rtol=1e-5)
+        for a, b in zip(_leaves(s1.params), _leaves(s2.params)):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
+    gan = jax.jit(functools.partial(stages.gan_step, cfg=cfg))
+    out = [gan(run["gen"], run["disc"], params["ae"], batch, key, fr)
+           for fr in (None, stages.Frozen((frozen.query[0],), ()))]
+    for a, b in zip(_leaves(out[0]), _leaves(out[1])):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)

@@ -24,12 +24,16 @@ class STEncoder(nn.Module):
     """Spatio-temporal encoder E_1 (eq. 2): Conv1d(2->C, k=3) -> ReLU -> GRU(C->F).
 
     Any window length T >= 1. [..., T, 2] -> [..., F] (last GRU state).
+    `fused`: after initialisation, run `st_encode` on the same parameters.
     """
     feat_dim: int
     conv_channels: int = 16
+    fused: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
+        if self.fused and not self.is_initializing():
+            return st_encode(self.variables["params"], x, self.conv_channels)
         lead, t = x.shape[:-2], x.shape[-2]
         h = x.reshape((-1, t, x.shape[-1]))
         h = nn.relu(nn.Conv(self.conv_channels, kernel_size=(3,), padding="SAME")(h))
@@ -55,9 +59,13 @@ class SocialEncoder(nn.Module):
     feat_dim: int
     conv_channels: int = 16
     rounds: int = 1
+    fused: bool = False
 
     @nn.compact
     def __call__(self, past: jax.Array, nbr: jax.Array, nbr_mask: jax.Array) -> jax.Array:
+        if self.fused and not self.is_initializing():
+            return social_encode(self.variables["params"], past, nbr, nbr_mask,
+                                 self.conv_channels, self.rounds)
         f = self.feat_dim
         nodes = jnp.concatenate([past[:, None], nbr], axis=1)               # [B, N+1, T, 2]
         mask = jnp.concatenate([jnp.ones_like(nbr_mask[:, :1]), nbr_mask], 1).astype(past.dtype)
@@ -84,3 +92,103 @@ class SocialEncoder(nn.Module):
             e = MLP((2 * f,), f, name=f"edge_{k}")(jnp.concatenate([vi, vj], -1))
         out = MLP((2 * f,), f, name="node_out")(gather(e))
         return out[:, 0]
+
+
+# ----------------------------------------------------------- fused forward (same parameters)
+# Pure functions over the parameter trees of `STEncoder` / `SocialEncoder`, used when their
+# `fused` flag is set (ModelConfig.fused_encoders). Same equations, cheaper evaluation: every
+# first Dense layer of a concatenation [v_i; v_j; emb] is split
+# by rows (W [v_i; v_j] = W_i v_i + W_j v_j, computed per node instead of per pair), and the
+# last message round is evaluated only for the target node, the only output used.
+
+
+def gru_last(p, x):
+    """Last state of flax's `nn.RNN(nn.GRUCell(F))` from a zero carry, x: [N, T, C] -> [N, F].
+    Same gate equations as `GRUCell`; the three input projections are one matmul over all
+    steps and the three recurrent ones one matmul per step."""
+    wi = jnp.concatenate([p["ir"]["kernel"], p["iz"]["kernel"], p["in"]["kernel"]], 1)
+    bi = jnp.concatenate([p["ir"]["bias"], p["iz"]["bias"], p["in"]["bias"]])
+    wh = jnp.concatenate([p["hr"]["kernel"], p["hz"]["kernel"], p["hn"]["kernel"]], 1)
+    f = p["hr"]["kernel"].shape[0]
+    xi = x @ wi + bi                                                          # [N, T, 3F]
+    h = None
+    for t in range(x.shape[1]):
+        xr, xz, xn = xi[:, t, :f], xi[:, t, f:2 * f], xi[:, t, 2 * f:]
+        if h is None:                       # zero carry: the recurrent products vanish
+            r, z = jax.nn.sigmoid(xr), jax.nn.sigmoid(xz)
+            n = jnp.tanh(xn + r * p["hn"]["bias"])
+            h = (1.0 - z) * n
+        else:
+            hh = h @ wh
+            r = jax.nn.sigmoid(xr + hh[:, :f])
+            z = jax.nn.sigmoid(xz + hh[:, f:2 * f])
+            n = jnp.tanh(xn + r * (hh[:, 2 * f:] + p["hn"]["bias"]))
+            h = (1.0 - z) * n + z * h
+    return h
+
+
+
+
+def st_encode(p, x: jax.Array, conv_channels: int) -> jax.Array:
+    """`STEncoder` on its parameters p {Conv_0, GRUCell_0}: [..., T, 2] -> [..., F]."""
+    lead, t = x.shape[:-2], x.shape[-2]
+    h = x.reshape((-1, t, x.shape[-1]))
+    h = jax.nn.relu(nn.Conv(conv_channels, kernel_size=(3,), padding="SAME").apply(
+        {"params": p["Conv_0"]}, h))
+    f = p["GRUCell_0"]["hr"]["kernel"].shape[0]
+    # flax's scanned cell: with gradients it measured faster than `gru_last`'s fused gates
+    # (10 vs 20 ms forward + backward over [2304, 8, 16] on the 2-core CPU)
+    out, _ = nn.RNN(nn.GRUCell(f), return_carry=True).apply({"params": {"cell": p["GRUCell_0"]}}, h)
+    return out.reshape(lead + (f,))
+
+
+def _mlp(p, x):
+    """`MLP` on its parameters {Dense_0 .. Dense_n}."""
+    n = len(p)
+    for i in range(n):
+        x = x @ p[f"Dense_{i}"]["kernel"] + p[f"Dense_{i}"]["bias"]
+        if i < n - 1:
+            x = jax.nn.relu(x)
+    return x
+
+
+def _pair_mlp(p, vi, vj, extra=None):
+    """MLP p on the pair features [v_i; v_j (; extra_ij)] without building them.
+
+    vi: [B, I, F] senders' rows i; vj: [B, J, F]; extra: [B, I, J, H0] the first-layer
+    contribution of any further inputs. Returns [B, I, J, out]."""
+    f = vi.shape[-1]
+    k0 = p["Dense_0"]["kernel"]
+    h = (vi @ k0[:f])[:, :, None] + (vj @ k0[f:2 * f])[:, None] + p["Dense_0"]["bias"]
+    if extra is not None:
+        h = h + extra
+    rest = {f"Dense_{i - 1}": p[f"Dense_{i}"] for i in range(1, len(p))}
+    return _mlp(rest, jax.nn.relu(h))
+
+
+def social_encode(p, past, nbr, nbr_mask, conv_channels: int, rounds: int) -> jax.Array:
+    """`SocialEncoder` on its parameters p: past [B, T, 2], nbr [B, N, T, 2], nbr_mask [B, N]
+    -> [B, F] (eq. 3-6)."""
+    nodes = jnp.concatenate([past[:, None], nbr], axis=1)                   # [B, N+1, T, 2]
+    mask = jnp.concatenate([jnp.ones_like(nbr_mask[:, :1]), nbr_mask], 1).astype(past.dtype)
+    v = st_encode(p["node_encoder"], nodes, conv_channels)                  # [B, N+1, F]
+    f = v.shape[-1]
+    pos = nodes[:, :, -1]
+    rel = pos[:, None, :, :] - pos[:, :, None, :]                           # [B, i, j, 2]
+    se = p["spatial_embedding"]
+    k_emb = p["edge_init"]["Dense_0"]["kernel"][2 * f:]                     # [F, H0]
+    emb = (rel @ se["kernel"] + se["bias"]) @ k_emb                         # [B, i, j, H0]
+    m_ij = mask[:, :, None] * mask[:, None, :]
+
+    def gather(e, m):                                                       # mean over senders j
+        return (e * m[..., None]).sum(2) / jnp.maximum(m.sum(2), 1.0)[..., None]
+
+    rows = v if rounds > 0 else v[:, :1]        # the last edge layer: only the target's row
+    e = _pair_mlp(p["edge_init"], rows, v, emb[:, :rows.shape[1]])
+    m = m_ij[:, :rows.shape[1]]
+    for k in range(rounds):
+        v = _mlp(p[f"node_{k}"], gather(e, m))
+        rows = v if k < rounds - 1 else v[:, :1]
+        e = _pair_mlp(p[f"edge_{k}"], rows, v)
+        m = m_ij[:, :rows.shape[1]]
+    return _mlp(p["node_out"], gather(e, m))[:, 0]

@@ -8,7 +8,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from dpiu_jax.nn.encoders import MLP, SocialEncoder, STEncoder
+from dpiu_jax.nn.encoders import MLP, SocialEncoder, STEncoder, gru_last
 
 
 class IntentionNet(nn.Module):
@@ -28,16 +28,17 @@ class IntentionNet(nn.Module):
     mlp_hidden: Sequence[int] = (128, 128)
     social_rounds: int = 1
     two_stage: bool = True
+    fused: bool = False           # encoders: `STEncoder.fused` / `SocialEncoder.fused`
 
     def setup(self):
         f, c, h, t = self.feat_dim, self.conv_channels, tuple(self.mlp_hidden), self.window
-        self.past_encoder = STEncoder(f, c)
-        self.social_encoder = SocialEncoder(f, c, self.social_rounds)
-        self.future_encoder = STEncoder(f, c)
+        self.past_encoder = STEncoder(f, c, self.fused)
+        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.fused)
+        self.future_encoder = STEncoder(f, c, self.fused)
         self.dest_1 = MLP(h, 2)
         self.recon_1 = MLP(h, 2 * t)
         if self.two_stage:
-            self.residual_encoder = STEncoder(f, c)
+            self.residual_encoder = STEncoder(f, c, self.fused)
             self.dest_2 = MLP(h, 2)
             self.recon_2 = MLP(h, 2 * t)
 
@@ -82,31 +83,6 @@ def _mlp_tail(p, h):
         h = _dense(p[f"Dense_{i}"], h)
         if i < n - 1:
             h = jax.nn.relu(h)
-    return h
-
-
-def _gru_last(p, x):
-    """Last state of flax's `nn.RNN(nn.GRUCell(F))` from a zero carry, x: [N, T, C] -> [N, F].
-    Same gate equations as `GRUCell`; the three input projections are one matmul over all
-    steps and the three recurrent ones one matmul per step."""
-    wi = jnp.concatenate([p["ir"]["kernel"], p["iz"]["kernel"], p["in"]["kernel"]], 1)
-    bi = jnp.concatenate([p["ir"]["bias"], p["iz"]["bias"], p["in"]["bias"]])
-    wh = jnp.concatenate([p["hr"]["kernel"], p["hz"]["kernel"], p["hn"]["kernel"]], 1)
-    f = p["hr"]["kernel"].shape[0]
-    xi = x @ wi + bi                                                          # [N, T, 3F]
-    h = None
-    for t in range(x.shape[1]):
-        xr, xz, xn = xi[:, t, :f], xi[:, t, f:2 * f], xi[:, t, 2 * f:]
-        if h is None:                       # zero carry: the recurrent products vanish
-            r, z = jax.nn.sigmoid(xr), jax.nn.sigmoid(xz)
-            n = jnp.tanh(xn + r * p["hn"]["bias"])
-            h = (1.0 - z) * n
-        else:
-            hh = h @ wh
-            r = jax.nn.sigmoid(xr + hh[:, :f])
-            z = jax.nn.sigmoid(xz + hh[:, f:2 * f])
-            n = jnp.tanh(xn + r * (hh[:, 2 * f:] + p["hn"]["bias"]))
-            h = (1.0 - z) * n + z * h
     return h
 
 
@@ -183,7 +159,7 @@ def _decode_dest_rows(net, p, key, vp, past):
     c = net.conv_channels
     x = jax.nn.relu(nn.Conv(c, kernel_size=(3,), padding="SAME").apply(
         {"params": re["Conv_0"]}, x))
-    d = _gru_last(re["GRUCell_0"], x).reshape(b, l, f)
+    d = gru_last(re["GRUCell_0"], x).reshape(b, l, f)
     a2 = key[:, f:] @ w2[f:2 * f] + d2["Dense_0"]["bias"]                    # [B, H]
     h2 = jax.nn.relu(d @ w2[:f] + a2[:, None] + vp[..., 2 * hd:])
     return dest + _mlp_tail(d2, h2)

@@ -23,7 +23,7 @@ from dpiu_jax import config as config_lib
 from dpiu_jax import memory, model
 from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches, load_split
-from dpiu_jax.data.batching import num_batches
+from dpiu_jax.data.batching import batch_from_samples, epoch_batches, num_batches, padded_rows
 from dpiu_jax.data.samples import concatenate
 from dpiu_jax.train import checkpoint, parallel, stages
 
@@ -154,7 +154,7 @@ class Trainer:
             self.tb = SummaryWriter(str(self.workdir / "tensorboard"))
         self.mngr = checkpoint.Manager(self.workdir / "ckpt")
         self.run = fresh_run(cfg, num_batches(len(self.train), cfg.train.batch_size))
-        self.meta = {"stage": 0, "epoch": 0, "batch": 0, "step": 0, "save": 0, "best": {},
+        self.meta = {"stage": 0, "epoch": 0, "batch": 0, "step": 0, "save": 0, "best": {}, "best_epoch": {},
                      "seconds": {}, "config": config_lib.to_dict(cfg),
                      "versions": checkpoint.versions(), "data": self.train.identity}
         if self.mngr.latest() is not None:
@@ -166,6 +166,7 @@ class Trainer:
             self.log(f"[resume] stage {stages.STAGES[min(meta['stage'], len(stages.STAGES) - 1)]}"
                      f" epoch {meta['epoch']} batch {meta['batch']} (step {meta['step']})")
         self.key = jax.random.key(cfg.train.seed)
+        self._frozen = None
         self._jit()
 
     # ------------------------------------------------------------------ jitted functions
@@ -174,6 +175,7 @@ class Trainer:
         self.ae_step = jax.jit(functools.partial(stages.ae_step, cfg=cfg))
         self.ae_eval = jax.jit(functools.partial(stages.ae_eval, cfg=cfg))
         self.bank_features = jax.jit(functools.partial(stages.bank_features, cfg=cfg))
+        self.frozen_features = jax.jit(functools.partial(stages.frozen_features, cfg=cfg))
         self.addr_steps = {w: jax.jit(functools.partial(stages.addr_step, cfg=cfg, warm=w))
                            for w in (True, False)}
         self.int_eval = jax.jit(functools.partial(stages.intention_eval, cfg=cfg, k=cfg.intent.num_intentions))
@@ -184,9 +186,10 @@ class Trainer:
             dp = functools.partial(parallel.data_parallel, mesh=self.mesh)
             self.ae_step, self.gan_step = dp(self.ae_step), dp(self.gan_step)
             self.addr_steps = {w: dp(f) for w, f in self.addr_steps.items()}
-            self.ae_eval, self.bank_features, self.int_eval, self.pred_eval = (
-                dp(f, gather=True) for f in (self.ae_eval, self.bank_features, self.int_eval,
-                                             self.pred_eval))
+            (self.ae_eval, self.bank_features, self.frozen_features, self.int_eval,
+             self.pred_eval) = (dp(f, gather=True) for f in (
+                self.ae_eval, self.bank_features, self.frozen_features, self.int_eval,
+                self.pred_eval))
 
     def _log_metrics(self, rec: dict):
         if not self.main:
@@ -227,22 +230,29 @@ class Trainer:
         return self.meta
 
     def _epochs(self, name: str, n_epochs: int, step: Callable, validate: Callable | None,
-                best_key: str | None, lower_is_better: bool = True):
-        cfg, bs = self.cfg, self.cfg.train.batch_size
+                best_key: str | None, lower_is_better: bool = True, batch_size: int = 0):
+        cfg, bs = self.cfg, batch_size or self.cfg.train.batch_size
         nb = num_batches(len(self.train), bs)
         stage_salt = stages.STAGES.index(name) * 100_003
+        patience = cfg.train.patience if validate is not None else 0
+        best_epoch = self.meta.setdefault("best_epoch", {})
         while self.meta["epoch"] < n_epochs:
+            if patience and self.meta["epoch"] - best_epoch.get(name, 0) >= patience:
+                self.log(f"[{name}] stopped after epoch {self.meta['epoch']}: no better validation "
+                         f"score for {patience} epochs (best at epoch {best_epoch.get(name, 0)})")
+                break
             ep = self.meta["epoch"]
             bar = tqdm(total=nb, initial=self.meta["batch"], desc=f"{name} {ep + 1}/{n_epochs}",
                        disable=not self.progress, file=sys.stdout, leave=False, dynamic_ncols=True)
             loss_sum, loss_n = 0.0, 0
             losses = []
-            for bi, batch in enumerate(iterate_batches(self.train, bs, shuffle=True,
-                                                       seed=cfg.train.seed, epoch=ep + stage_salt)):
+            for bi, idx in enumerate(epoch_batches(len(self.train), bs, shuffle=True,
+                                                   seed=cfg.train.seed, epoch=ep + stage_salt)):
                 if bi < self.meta["batch"]:
                     continue
+                rows, _ = padded_rows(idx, bs)
                 key = jax.random.fold_in(self.key, self.meta["step"])
-                losses.append(step(batch, key))
+                losses.append(step(batch_from_samples(self.train, idx, bs), rows, key))
                 self.meta["step"] += 1
                 self.meta["batch"] = bi + 1
                 bar.update(1)
@@ -265,6 +275,7 @@ class Trainer:
                 better = best is None or (score < best if lower_is_better else score > best)
                 if better:
                     self.meta["best"][name] = score
+                    best_epoch[name] = ep + 1
                     self.run[best_key] = self._current(name)
                 rec["best"] = self.meta["best"][name]
             elif best_key is not None:
@@ -282,7 +293,7 @@ class Trainer:
                 "addr": lambda: self.run["addr"].params, "gan": lambda: self.run["gen"].params}[name]()
 
     def stage_ae(self):
-        def step(batch, key):
+        def step(batch, rows, key):
             self.run["ae"], loss = self.ae_step(self.run["ae"], batch, key)
             return loss
 
@@ -312,28 +323,54 @@ class Trainer:
                           lambda b, i: self.int_eval(params, self.run["banks"], b, jax.random.fold_in(key, i)))
         return {"val_intent_minFDE": float(err.mean()), "val_score": float(err.mean())}
 
+    def frozen(self, rows: np.ndarray, full_scale_query: bool = False):
+        """The `stages.Frozen` rows of training samples `rows` ([B] indices; with
+        `full_scale_query` only the cGAN's f_past, `query[0]`), or None when
+        batches are randomly rotated (then every step encodes and retrieves itself). The whole
+        split's is computed once per process, after the bank stage (it depends only on
+        `ae_best` and the banks, which no later stage changes)."""
+        if self.cfg.data.augment_rotate:
+            return None
+        if self._frozen is None:
+            t0 = time.time()
+            out = map_rows(self.train, self.cfg.train.batch_size,
+                           lambda b, i: tuple(jax.tree.leaves(self.frozen_features(
+                               self.run["ae_best"], self.run["banks"], b))))
+            n = len(self.cfg.model.windows)
+            self._frozen = stages.Frozen(tuple(out[:n]), tuple(out[n:]))
+            self.log(f"[frozen] queries and candidates of {len(self.train)} training samples "
+                     f"in {time.time() - t0:.1f} s")
+        if full_scale_query:
+            return stages.Frozen((self._frozen.query[0][rows],), ())
+        return jax.tree.map(lambda a: a[rows], self._frozen)
+
     def stage_addr_warm(self):
-        def step(batch, key):
+        def step(batch, rows, key):
             self.run["addr"], loss = self.addr_steps[True](self.run["addr"], self.run["ae_best"],
-                                                           self.run["banks"], batch, key)
+                                                           self.run["banks"], batch, key,
+                                                           self.frozen(rows))
             return loss
-        self._epochs("addr_warm", self.cfg.train.addr_warm_epochs, step, None, "addr_best")
+        self._epochs("addr_warm", self.cfg.train.addr_warm_epochs, step, None, "addr_best",
+                     batch_size=self.cfg.train.addr_batch_size)
 
     def stage_addr(self):
         if self.meta["epoch"] == 0 and self.meta["batch"] == 0:   # fine-tune with its own lr
             t = self.cfg.train
             self.run["addr"] = stages.make_state(self.run["addr_best"], t.addr_lr, t.clip)
 
-        def step(batch, key):
+        def step(batch, rows, key):
             self.run["addr"], loss = self.addr_steps[False](self.run["addr"], self.run["ae_best"],
-                                                            self.run["banks"], batch, key)
+                                                            self.run["banks"], batch, key,
+                                                            self.frozen(rows))
             return loss
-        self._epochs("addr", self.cfg.train.addr_epochs, step, self._int_validate, "addr_best")
+        self._epochs("addr", self.cfg.train.addr_epochs, step, self._int_validate, "addr_best",
+                     batch_size=self.cfg.train.addr_batch_size)
 
     def stage_gan(self):
-        def step(batch, key):
+        def step(batch, rows, key):
+            fr = self.frozen(rows, full_scale_query=True)
             self.run["gen"], self.run["disc"], logs = self.gan_step(
-                self.run["gen"], self.run["disc"], self.run["ae_best"], batch, key)
+                self.run["gen"], self.run["disc"], self.run["ae_best"], batch, key, fr)
             return logs["traj_loss"]
 
         def validate():

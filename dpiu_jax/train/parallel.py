@@ -124,12 +124,16 @@ def to_host(tree: Any) -> Any:
     return jax.tree.map(one, tree)
 
 
+def _per_row(a) -> bool:
+    return isinstance(a, Batch) or getattr(type(a), "per_row", False)
+
+
 def data_parallel(fn: Callable, mesh: Mesh, gather: bool = False) -> Callable:
-    """Wrap a jitted fn: `Batch` arguments are sharded, every other argument replicated;
+    """Wrap a jitted fn: `Batch` arguments (and per-row ones: a class attribute `per_row`,
+    e.g. `stages.Frozen`) are sharded, every other argument replicated;
     with `gather`, the outputs come back as host numpy (for per-row eval outputs)."""
     def wrapped(*args):
-        placed = [shard_batch(a, mesh) if isinstance(a, Batch) else replicate(a, mesh)
-                  for a in args]
+        placed = [shard_batch(a, mesh) if _per_row(a) else replicate(a, mesh) for a in args]
         out = fn(*placed)
         return to_host(out) if gather else out
     wrapped.__wrapped__ = fn

@@ -7,6 +7,8 @@ eq. 22-26).
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import optax
@@ -86,23 +88,41 @@ def bank_features(ae_params, batch: Batch, cfg: Config):
 
 
 # ----------------------------------------------------------------------- stage 3: addresser
-def _candidates(ae_params, banks, inputs, cfg):
+class Frozen(NamedTuple):
+    """What the frozen autoencoders give a batch in the later stages: per scale the query
+    f_past^r [B, 2F] and its `intent.prefilter[r]` retrieved bank rows [B, P_r] (eq. 2-6, 9).
+
+    The encoders stop training after stage 1 and, without random rotation, a sample's
+    query and candidates are the same at every later step, so the trainer computes them once
+    for the whole training split (`frozen_features`) and gathers rows per batch instead of
+    re-encoding and re-retrieving at every step. `per_row`: `parallel.data_parallel` splits
+    it over devices like a `Batch`."""
+    query: tuple
+    cand: tuple
+    per_row = True
+
+
+def _frozen(ae_params, banks, inputs: Inputs, cfg: Config) -> Frozen:
     feats = model.encode({"ae": ae_params}, inputs, cfg)
-    out = []
-    for r, (q, bank) in enumerate(zip(feats, banks)):
-        _, cand = memory.retrieve(q, bank.keys, bank.valid, cfg.intent.prefilter[r])
-        out.append((jax.lax.stop_gradient(q), cand))
-    return out
+    cand = tuple(memory.retrieve(q, bank.keys, bank.valid, cfg.intent.prefilter[r])[1]
+                 for r, (q, bank) in enumerate(zip(feats, banks)))
+    return Frozen(feats, cand)
 
 
-def addr_loss(addr_params, ae_params, banks, inputs, fut, mask, cfg: Config, warm: bool):
+def frozen_features(ae_params, banks, batch: Batch, cfg: Config) -> Frozen:
+    """`Frozen` of a batch (no augmentation): queries and retrieved candidates per scale."""
+    return _frozen(ae_params, banks, prepare(batch, cfg, None)[0], cfg)
+
+
+def addr_loss(addr_params, banks, frozen: Frozen, fut, mask, cfg: Config, warm: bool):
     """Warm-up: W_q, W_m ≈ identity. Fine-tune: (cos - label)^2 on candidates whose stored
     destination lies within `addr_label_thresh` of the GT, label = 1 - d / thresh (§3.1)."""
     mods = model.modules(cfg)
     thr = cfg.train.addr_label_thresh
     total = 0.0
-    for r, (q, cand) in enumerate(_candidates(ae_params, banks, inputs, cfg)):
+    for r, (q, cand) in enumerate(zip(frozen.query, frozen.cand)):
         bank, a, p = banks[r], mods.addr[r], addr_params[r]
+        q = jax.lax.stop_gradient(q)
         if warm:
             eq = ((a.apply(p, q, method=Addresser.embed_query) - q) ** 2).mean(-1)
             em = ((a.apply(p, bank.keys, method=Addresser.embed_memory) - bank.keys) ** 2).mean(-1)
@@ -117,9 +137,14 @@ def addr_loss(addr_params, ae_params, banks, inputs, fut, mask, cfg: Config, war
     return total
 
 
-def addr_step(state, ae_params, banks, batch: Batch, key, cfg: Config, warm: bool):
+def addr_step(state, ae_params, banks, batch: Batch, key, frozen: Frozen | None = None, *,
+              cfg: Config, warm: bool):
+    """One addresser update. `frozen`: the batch's precomputed `Frozen` (else computed here,
+    from the augmented batch)."""
     inputs, fut, _ = prepare(batch, cfg, key)
-    loss, g = jax.value_and_grad(addr_loss)(state.params, ae_params, banks, inputs, fut,
+    if frozen is None:
+        frozen = _frozen(ae_params, banks, inputs, cfg)
+    loss, g = jax.value_and_grad(addr_loss)(state.params, banks, frozen, fut,
                                             jnp.asarray(batch.mask), cfg, warm)
     return state.apply_gradients(grads=g), loss
 
@@ -133,13 +158,18 @@ def intention_eval(params, banks, batch: Batch, key, cfg: Config, k: int):
 
 
 # ----------------------------------------------------------------------------- stage 4: gan
-def gan_step(g_state, d_state, ae_params, batch: Batch, key, cfg: Config):
+def gan_step(g_state, d_state, ae_params, batch: Batch, key, frozen: Frozen | None = None, *,
+             cfg: Config):
     """One discriminator and one generator update, each with its own optax state (eq. 25-26).
-    The generator is conditioned on the GT endpoint plus N(0, dest_noise^2) noise."""
+    The generator is conditioned on the GT endpoint plus N(0, dest_noise^2) noise.
+    `frozen`: the batch's precomputed `Frozen` (only `query[0]`, f_past of the full scale
+    [B, 2F], is read), else f_past is encoded here from the augmented batch."""
     k_aug, k_noise, k_z = jax.random.split(key, 3)
     inputs, fut, _ = prepare(batch, cfg, k_aug)
     mask = jnp.asarray(batch.mask)
-    f_past = jax.lax.stop_gradient(model.encode({"ae": ae_params}, inputs, cfg)[0])
+    f_past = (model.encode({"ae": ae_params}, inputs, cfg)[0] if frozen is None
+              else frozen.query[0])
+    f_past = jax.lax.stop_gradient(f_past)
     goal = fut[:, -1] + cfg.train.dest_noise * jax.random.normal(k_noise, fut[:, -1].shape)
     z = jax.random.normal(k_z, (fut.shape[0], cfg.model.noise_dim))
     mods = model.modules(cfg)
@@ -147,22 +177,26 @@ def gan_step(g_state, d_state, ae_params, batch: Batch, key, cfg: Config):
     def fake(gp):
         return mods.gen.apply(gp, f_past, goal, z)                          # [B, T, 2]
 
-    def d_loss(dp):
-        params = {"disc": dp}
-        real = model.discriminate(params, inputs.past, fut, cfg)
-        fk = model.discriminate(params, inputs.past, jax.lax.stop_gradient(fake(g_state.params)), cfg)
-        return masked_mean(jax.nn.softplus(-real) + jax.nn.softplus(fk), mask)
+    # The generator runs forward once: its output serves the discriminator update and, with
+    # the saved vjp, the generator's own gradient (the same values as a second forward).
+    y, g_vjp = jax.vjp(fake, g_state.params)
+
+    def d_loss(dp):                                  # real and fake rows in one GRU pass
+        b = fut.shape[0]
+        logits = model.discriminate({"disc": dp}, jnp.concatenate([inputs.past, inputs.past]),
+                                    jnp.concatenate([fut, jax.lax.stop_gradient(y)]), cfg)
+        return masked_mean(jax.nn.softplus(-logits[:b]) + jax.nn.softplus(logits[b:]), mask)
 
     dl, dg = jax.value_and_grad(d_loss)(d_state.params)
     d_state = d_state.apply_gradients(grads=dg)
 
-    def g_loss(gp):
-        y = fake(gp)
+    def g_loss(y):
         traj = 0.5 * ((y - fut) ** 2).sum(-1).mean(-1)                     # eq. 26
         adv = jax.nn.softplus(-model.discriminate({"disc": d_state.params}, inputs.past, y, cfg))
         return masked_mean(traj + cfg.train.adv_weight * adv, mask), masked_mean(traj, mask)
 
-    (gl, tl), gg = jax.value_and_grad(g_loss, has_aux=True)(g_state.params)
+    (gl, tl), gy = jax.value_and_grad(g_loss, has_aux=True)(y)
+    (gg,) = g_vjp(gy)
     g_state = g_state.apply_gradients(grads=gg)
     return g_state, d_state, {"g_loss": gl, "d_loss": dl, "traj_loss": tl}
 
@@ -175,5 +209,6 @@ def predict_eval(params, banks, batch: Batch, key, cfg: Config, k: int):
             metrics.ade_at_min_fde(pred.traj, gt))
 
 
-__all__ = ["STAGES", "make_state", "ae_step", "ae_eval", "bank_features", "addr_step",
+__all__ = ["STAGES", "Frozen", "make_state", "ae_step", "ae_eval", "bank_features",
+           "frozen_features", "addr_step",
            "intention_eval", "gan_step", "predict_eval"]
