@@ -27,6 +27,15 @@ EXPORT = {
 UCY_INTENT = dict(omega=(8.0, 7.0, 6.0), num_retrieved=(120, 180, 240), prefilter=(150, 225, 300))
 INTENT = {"univ": UCY_INTENT, "zara1": UCY_INTENT, "zara2": UCY_INTENT}
 
+# MemoNet's ETH-UCY length (100 epochs), validated every 5 epochs, a stage stopping 25 epochs
+# after its best validation score; addresser stages at 1024 agents per step, learning rates x2.
+# The short schedule of the first shipped models: --set train.ae_epochs=12
+# --set train.addr_warm_epochs=1 --set train.addr_epochs=1 --set train.gan_epochs=3
+# --set train.eval_every=1 --set train.patience=0 --set train.addr_batch_size=0
+# --set train.addr_warm_lr=0.001 --set train.addr_lr=0.0001
+LONG_SCHEDULE = dict(ae_epochs=100, addr_warm_epochs=2, addr_epochs=100, gan_epochs=100,
+                     eval_every=5, patience=25, addr_warm_lr=2e-3, addr_lr=2e-4)
+
 
 def eth_ucy_config(scene: str) -> Config:
     return Config(
@@ -38,7 +47,7 @@ def eth_ucy_config(scene: str) -> Config:
         intent=IntentConfig(**{**dict(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
                                       kde_bandwidth=0.3, literal_bandwidth=0.05),
                                **INTENT.get(scene, {})}),
-        train=TrainConfig(seed=1, batch_size=256, ae_epochs=12, addr_warm_epochs=1, addr_epochs=1,
-                          gan_epochs=3, lr_schedule="cosine", addr_label_thresh=1.0, dest_noise=0.05,
-                          ckpt_every_steps=200),
+        train=TrainConfig(seed=1, batch_size=256, addr_batch_size=1024, lr_schedule="cosine",
+                          addr_label_thresh=1.0, dest_noise=0.05, ckpt_every_steps=200,
+                          **LONG_SCHEDULE),
     )

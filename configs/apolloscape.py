@@ -11,7 +11,13 @@ def get_config():
         memory=MemoryConfig(theta_his=1.0, theta_des=1.0, capacity=8192),
         intent=IntentConfig(num_retrieved=(240, 300, 360), prefilter=(300, 375, 450),
                             kde_bandwidth=1.0, literal_bandwidth=0.05),
-        train=TrainConfig(seed=0, batch_size=256, ae_epochs=8, addr_warm_epochs=1, addr_epochs=2,
-                          gan_epochs=3, addr_label_thresh=2.0, dest_noise=0.1,
-                          ckpt_every_steps=200),
+        # ETH-UCY's long schedule (no MemoNet schedule exists for ApolloScape; its 21,819
+        # training samples are of ETH-UCY's size). Short schedule: --set train.ae_epochs=8
+        # --set train.addr_warm_epochs=1 --set train.addr_epochs=2 --set train.gan_epochs=3
+        # --set train.eval_every=1 --set train.patience=0 --set train.addr_batch_size=0
+        # --set train.addr_warm_lr=0.001 --set train.addr_lr=0.0001
+        train=TrainConfig(seed=0, batch_size=256, addr_batch_size=1024, ae_epochs=100,
+                          addr_warm_epochs=2, addr_epochs=100, gan_epochs=100, eval_every=5,
+                          patience=25, addr_warm_lr=2e-3, addr_lr=2e-4, addr_label_thresh=2.0,
+                          dest_noise=0.1, ckpt_every_steps=200),
     )

@@ -6,6 +6,8 @@ so every length below that acts in the model frame is in units of 20 px: θ = 0.
 label threshold 4 (= 80 px), noise 0.25 (= 5 px), KDE bandwidth 0.75 (= 15 px). Predictions
 are mapped back, so every reported number is in pixels.
 
+Training follows MemoNet's schedule length with early stopping on validation (LONG_SCHEDULE).
+
 The exported bank adds mirror images of the (already time-reversed) training samples
 (`memory.export_augment`, adopted where it lowers the validation minFDE_20 by more than 1 %):
 16.05 -> 15.75 px
@@ -13,18 +15,28 @@ The exported bank adds mirror images of the (already time-reversed) training sam
 from dpiu_jax.config import (Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig,
                              ScaleConfig, TrainConfig)
 
+# MemoNet's length (600 epochs per stage), validated every 5 epochs, a stage stopping 50 epochs
+# after its best validation score. The addresser stages run 1024 agents per step with the
+# learning rates scaled by sqrt(1024 / 256) = 2. The short schedule of the first shipped
+# model: --set train.ae_epochs=20 --set train.addr_warm_epochs=1 --set train.addr_epochs=1
+# --set train.gan_epochs=6 --set train.eval_every=1 --set train.patience=0
+# --set train.addr_batch_size=0 --set train.addr_warm_lr=0.001 --set train.addr_lr=0.0001
+LONG_SCHEDULE = dict(ae_epochs=600, addr_warm_epochs=2, addr_epochs=600, gan_epochs=600,
+                     eval_every=5, patience=50, addr_warm_lr=2e-3, addr_lr=2e-4)
+
 
 def get_config():
     return Config(
         name="sdd",
         data=DataConfig(dataset="sdd", t_obs=8, t_pred=12, max_neighbors=8, augment_reverse=True,
                         scale=ScaleConfig("constant", 0.0, 20.0)),
-        model=ModelConfig(fused_encoders=True),
+        # 12 % of SDD's neighbour slots hold a neighbour: encode at most a quarter of them
+        model=ModelConfig(fused_encoders=True, nbr_fraction=0.25),
         memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=16384,
                             export_augment=("mirror",), export_capacity=32768),
         intent=IntentConfig(num_retrieved=(120, 180, 240), prefilter=(200, 225, 300),
                             kde_bandwidth=0.75, literal_bandwidth=0.05),
-        train=TrainConfig(seed=0, batch_size=256, ae_epochs=20, addr_warm_epochs=1, addr_epochs=1,
-                          gan_epochs=6, lr_schedule="cosine", addr_label_thresh=4.0, dest_noise=0.25,
-                          ckpt_every_steps=200),
+        train=TrainConfig(seed=0, batch_size=256, addr_batch_size=1024, lr_schedule="cosine",
+                          addr_label_thresh=4.0, dest_noise=0.25, ckpt_every_steps=200,
+                          **LONG_SCHEDULE),
     )

@@ -80,6 +80,9 @@ class ModelConfig:
         and only the target's last message round (`nn.encoders.social_encode`): the same
         parameters and equations, equal up to float round-off, cheaper to train. False (the
         default, and what checkpoints written before it read as) is the literal Linen forward.
+      nbr_fraction: with fused_encoders, the social encoder runs its trajectory encoder on at
+        most ceil(nbr_fraction x B x N) valid neighbours of a batch, packed (a batch with more
+        takes the dense path; the same outputs either way); 0 = on every neighbour slot.
     """
     windows: tuple[int, ...] = (8, 6, 4)
     feat_dim: int = 32
@@ -93,6 +96,7 @@ class ModelConfig:
     disc_hidden: int = 64
     two_stage: bool = True
     fused_encoders: bool = False
+    nbr_fraction: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,6 +144,10 @@ class IntentConfig:
       zeta, eta: tempering exponents of p_int and p_pri (A10); temper=False means eq. 21 literally.
       use_multiscale, use_inclination, use_dropout, use_prior: ablation switches (Table VI).
       merge_eps: coarse intentions closer than this are merged in eq. 12 (0 = exact duplicates only).
+      selection: how eq. 15-16 picks the K_e - 1 centres (`selection.METHODS`): 'kmeans' (the
+        paper), 'kmedians' or 'facility' (aimed at the expected nearest distance, minFDE).
+      selection_restarts: seeds tried by the random selections, the lowest objective kept.
+      temperature: the inclination softmax of eq. 13 runs on scores / temperature.
     """
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
@@ -163,6 +171,9 @@ class IntentConfig:
     use_dropout: bool = True
     use_prior: bool = True
     merge_eps: float = 0.0
+    selection: str = "kmeans"
+    selection_restarts: int = 1
+    temperature: float = 1.0
 
 
 @dataclasses.dataclass(frozen=True)

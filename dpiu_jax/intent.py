@@ -23,6 +23,7 @@ from dpiu_jax.config import IntentConfig
 from dpiu_jax.kde import gaussian_kde, log_gaussian_kde, masked_softmax, soft_argmax
 from dpiu_jax.kmeans import kmeans, kmeans_init
 from dpiu_jax.memory import filter_redundant, retrieve
+from dpiu_jax.selection import select_centers
 
 __all__ = [
     "kmeans", "gaussian_kde", "soft_argmax", "filter_redundant", "retrieve",
@@ -146,6 +147,8 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
         s_all = jnp.zeros_like(s_all)
 
     # Eq. 12 merge of coincident items, eq. 13 softmax over the representatives.
+    if cfg.temperature != 1.0:
+        s_all = s_all / cfg.temperature
     s_m, v_m = merge_coarse(y_all, s_all, v_all, float(cfg.merge_eps))
     if cfg.use_inclination:
         p = masked_softmax(s_m, v_m)
@@ -163,7 +166,11 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
     p_max = jnp.sum(w * p)
 
     # Eq. 15-16: p-weighted k-means to K_e - 1 clusters, masses = summed inclinations.
-    centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters)
+    if cfg.selection == "kmeans" and cfg.selection_restarts == 1:
+        centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters)
+    else:
+        centers, mass = select_centers(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters,
+                                       cfg.selection, cfg.selection_restarts)
     y_int = jnp.concatenate([y_max[None], centers], axis=0)                # [K_e, 2]
     log_p_int = _safe_log(jnp.concatenate([p_max[None], mass]))
 

@@ -115,3 +115,24 @@ def test_fused_social_encoder_matches_the_linen_module():
     p = STEncoder(8, 4).init(jax.random.key(0), x)
     np.testing.assert_allclose(STEncoder(8, 4, fused=True).apply(p, x), STEncoder(8, 4).apply(p, x),
                                rtol=1e-6, atol=1e-6)
+
+
+def test_packed_neighbours_give_the_dense_social_features():
+    """`nbr_fraction` packs the valid neighbours before their trajectory encoder; the output
+    equals the dense fused and the literal module, both when they fit (packed path) and when a
+    batch has more valid neighbours than packed rows (dense fallback), gradients included."""
+    rng = np.random.default_rng(5)
+    past = jnp.asarray(rng.normal(size=(6, 8, 2)), jnp.float32)
+    nbr = jnp.asarray(rng.normal(size=(6, 5, 8, 2)), jnp.float32)
+    few = jnp.asarray(rng.random((6, 5)) < 0.2)                        # ~6 of 30 valid
+    lit = SocialEncoder(8, 4, 1)
+    p = lit.init(jax.random.key(0), past, nbr, few)
+    for mask in (few, jnp.ones((6, 5), bool)):                         # packed, then fallback
+        ref = lit.apply(p, past, nbr, mask)
+        for frac in (0.0, 0.4):
+            enc = SocialEncoder(8, 4, 1, fused=True, nbr_fraction=frac)
+            np.testing.assert_allclose(enc.apply(p, past, nbr, mask), ref, rtol=1e-5, atol=1e-6)
+            g = jax.grad(lambda p: (enc.apply(p, past, nbr, mask) ** 2).sum())(p)
+            g_ref = jax.grad(lambda p: (lit.apply(p, past, nbr, mask) ** 2).sum())(p)
+            for a, b in zip(jax.tree.leaves(g_ref), jax.tree.leaves(g)):
+                np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5)

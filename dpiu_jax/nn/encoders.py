@@ -1,6 +1,7 @@
 """Trajectory and social encoders (paper eq. 2-6, method-notes §2.1)."""
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import flax.linen as nn
@@ -60,12 +61,14 @@ class SocialEncoder(nn.Module):
     conv_channels: int = 16
     rounds: int = 1
     fused: bool = False
+    nbr_fraction: float = 0.0    # fused only: ModelConfig.nbr_fraction
 
     @nn.compact
     def __call__(self, past: jax.Array, nbr: jax.Array, nbr_mask: jax.Array) -> jax.Array:
         if self.fused and not self.is_initializing():
+            rows = math.ceil(self.nbr_fraction * nbr.shape[0] * nbr.shape[1])
             return social_encode(self.variables["params"], past, nbr, nbr_mask,
-                                 self.conv_channels, self.rounds)
+                                 self.conv_channels, self.rounds, rows)
         f = self.feat_dim
         nodes = jnp.concatenate([past[:, None], nbr], axis=1)               # [B, N+1, T, 2]
         mask = jnp.concatenate([jnp.ones_like(nbr_mask[:, :1]), nbr_mask], 1).astype(past.dtype)
@@ -166,12 +169,38 @@ def _pair_mlp(p, vi, vj, extra=None):
     return _mlp(rest, jax.nn.relu(h))
 
 
-def social_encode(p, past, nbr, nbr_mask, conv_channels: int, rounds: int) -> jax.Array:
+def _node_features(p, past, nbr, nbr_mask, conv_channels: int, nbr_rows: int) -> jax.Array:
+    """Node features [B, N+1, F]: the target's and its neighbours' `st_encode`. With
+    0 < nbr_rows < B * N only the valid neighbours are encoded, packed into nbr_rows rows
+    (a batch with more takes the dense path, `lax.cond`); padded neighbours get zeros, which
+    no output reads (every message from or to them is masked)."""
+    b, n, t = nbr.shape[:3]
+    v0 = st_encode(p, past, conv_channels)[:, None]                         # [B, 1, F]
+    if not 0 < nbr_rows < b * n:
+        return jnp.concatenate([v0, st_encode(p, nbr, conv_channels)], 1)
+    flat, fmask = nbr.reshape(b * n, t, 2), nbr_mask.reshape(b * n)
+    count = jnp.sum(fmask)
+
+    def packed(_):
+        idx = jnp.nonzero(fmask, size=nbr_rows, fill_value=0)[0]            # [rows]
+        enc = st_encode(p, flat[idx], conv_channels)
+        enc = jnp.where((jnp.arange(nbr_rows) < count)[:, None], enc, 0.0)
+        return jnp.zeros((b * n, enc.shape[-1]), enc.dtype).at[idx].add(enc)
+
+    def dense(_):
+        return jnp.where(fmask[:, None], st_encode(p, flat, conv_channels), 0.0)
+
+    vn = jax.lax.cond(count <= nbr_rows, packed, dense, None)
+    return jnp.concatenate([v0, vn.reshape(b, n, -1)], 1)
+
+
+def social_encode(p, past, nbr, nbr_mask, conv_channels: int, rounds: int,
+                  nbr_rows: int = 0) -> jax.Array:
     """`SocialEncoder` on its parameters p: past [B, T, 2], nbr [B, N, T, 2], nbr_mask [B, N]
-    -> [B, F] (eq. 3-6)."""
+    -> [B, F] (eq. 3-6). `nbr_rows`: see `_node_features` (0: every neighbour slot)."""
     nodes = jnp.concatenate([past[:, None], nbr], axis=1)                   # [B, N+1, T, 2]
     mask = jnp.concatenate([jnp.ones_like(nbr_mask[:, :1]), nbr_mask], 1).astype(past.dtype)
-    v = st_encode(p["node_encoder"], nodes, conv_channels)                  # [B, N+1, F]
+    v = _node_features(p["node_encoder"], past, nbr, nbr_mask, conv_channels, nbr_rows)
     f = v.shape[-1]
     pos = nodes[:, :, -1]
     rel = pos[:, None, :, :] - pos[:, :, None, :]                           # [B, i, j, 2]

@@ -29,11 +29,12 @@ class IntentionNet(nn.Module):
     social_rounds: int = 1
     two_stage: bool = True
     fused: bool = False           # encoders: `STEncoder.fused` / `SocialEncoder.fused`
+    nbr_fraction: float = 0.0     # `SocialEncoder.nbr_fraction`
 
     def setup(self):
         f, c, h, t = self.feat_dim, self.conv_channels, tuple(self.mlp_hidden), self.window
         self.past_encoder = STEncoder(f, c, self.fused)
-        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.fused)
+        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.fused, self.nbr_fraction)
         self.future_encoder = STEncoder(f, c, self.fused)
         self.dest_1 = MLP(h, 2)
         self.recon_1 = MLP(h, 2 * t)

@@ -1,0 +1,126 @@
+"""Choosing the K_e - 1 intention centres of eq. 15-16 from the weighted coarse intentions.
+
+minFDE_K is the distance from the truth to the nearest of K points, so under the candidates'
+weights w (the inclinations p of eq. 13) a selection aims at the *expected nearest
+distance* sum_i w_i min_j |x_i - c_j| (a weighted k-median objective), not at k-means'
+squared distances. `select_centers` offers, all jittable with static shapes:
+
+  * 'kmeans'    - the paper's weighted k-means (eq. 15-16), k-means++ init + Lloyd.
+  * 'kmedians'  - weighted k-medians: k-means++ init, then Weiszfeld steps (each centre
+                  moves to the weighted geometric median of its points).
+  * 'facility'  - greedy facility location over the candidates themselves: each centre is
+                  the candidate that lowers the objective most, then k-medians steps.
+
+With `restarts` > 1 the random methods run from that many k-means++ seeds and keep the
+run of lowest objective (squared distances for 'kmeans', distances otherwise).
+Every method returns (centers [C, 2], mass [C]) with mass = summed weights per cluster.
+"""
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from dpiu_jax.kmeans import kmeans, kmeans_init
+
+METHODS = ("kmeans", "kmedians", "facility")
+_EPS = 1e-6
+
+
+def _dists(points: jax.Array, centers: jax.Array) -> jax.Array:
+    """[N, 2], [C, 2] -> [C, N] Euclidean distances."""
+    d = points[None, :, :] - centers[:, None, :]
+    return jnp.sqrt(jnp.sum(d * d, axis=-1) + _EPS ** 2)
+
+
+def _assign_mass(points, weights, centers):
+    d = _dists(points, centers)                                            # [C, N]
+    a = jnp.argmin(d, axis=0)
+    w_in = jnp.where(a[None, :] == jnp.arange(centers.shape[0])[:, None], weights[None, :], 0.0)
+    return d, w_in
+
+
+def objective(points: jax.Array, weights: jax.Array, centers: jax.Array,
+              squared: bool = False) -> jax.Array:
+    """sum_i w_i min_j |x_i - c_j| (or squared): [N, 2], [N], [C, 2] -> scalar."""
+    d = jnp.min(_dists(points, centers), axis=0)
+    return jnp.sum(weights * (d * d if squared else d))
+
+
+@functools.partial(jax.jit, static_argnames=("num_iters",))
+def weiszfeld(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
+              num_iters: int) -> tuple[jax.Array, jax.Array]:
+    """`num_iters` weighted k-median steps: assign to the nearest centre, then one
+    Weiszfeld update per cluster, c <- sum(w x / d) / sum(w / d) over its points (a cluster
+    without weight keeps its centre). -> (centers [C, 2], mass [C])."""
+    def body(_, c):
+        d, w_in = _assign_mass(points, weights, c)
+        coef = w_in / d                                                     # [C, N]
+        tot = jnp.sum(coef, axis=1)
+        new = (coef @ points) / jnp.where(tot > 0, tot, 1.0)[:, None]
+        return jnp.where(tot[:, None] > 0, new, c)
+
+    c = jax.lax.fori_loop(0, num_iters, body, init_centers)
+    _, w_in = _assign_mass(points, weights, c)
+    return c, jnp.sum(w_in, axis=1)
+
+
+@functools.partial(jax.jit, static_argnames=("num_clusters",))
+def greedy_facility(points: jax.Array, weights: jax.Array, num_clusters: int) -> jax.Array:
+    """Greedy weighted k-median over the candidate points: start from the candidate of
+    lowest objective alone, then repeatedly add the candidate that lowers
+    sum_i w_i min_j |x_i - c_j| most. Zero-weight points are never chosen. -> [C, 2]."""
+    d = _dists(points, points)                                              # [N (cand), N]
+    cost0 = d @ weights                                                     # as a lone centre
+    first = jnp.argmin(jnp.where(weights > 0, cost0, jnp.inf))
+    cur = d[first]                                                          # [N] nearest dist
+
+    def body(c, carry):
+        centers, cur = carry
+        gain = jnp.maximum(cur[None, :] - d, 0.0) @ weights                # [N]
+        j = jnp.argmax(jnp.where(weights > 0, gain, -1.0))
+        return centers.at[c].set(points[j]), jnp.minimum(cur, d[j])
+
+    centers = jnp.zeros((num_clusters, 2), points.dtype).at[0].set(points[first])
+    centers, _ = jax.lax.fori_loop(1, num_clusters, body, (centers, cur))
+    return centers
+
+
+@functools.partial(jax.jit, static_argnames=("method", "num_clusters", "num_iters", "restarts"))
+def select_centers(points: jax.Array, weights: jax.Array, key: jax.Array, num_clusters: int,
+                   num_iters: int, method: str = "kmeans", restarts: int = 1
+                   ) -> tuple[jax.Array, jax.Array]:
+    """Centres of eq. 15-16 by `method` (see the module docstring).
+
+    Args:
+      points: [N, 2]; weights: [N] >= 0 (0 = padding); key: PRNG key; num_clusters: C;
+      num_iters: Lloyd / Weiszfeld steps; method: one of METHODS; restarts: seeds to try.
+    Returns:
+      centers [C, 2], mass [C].
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown selection method {method!r}; expected one of {METHODS}")
+    points = jax.lax.stop_gradient(points)
+    weights = jax.lax.stop_gradient(jnp.asarray(weights, points.dtype))
+    if method == "facility":
+        return weiszfeld(points, weights, greedy_facility(points, weights, num_clusters),
+                         num_iters)
+
+    def one(k):
+        if method == "kmeans":
+            c, _, m = kmeans(points, weights, k, num_clusters, num_iters)
+        else:
+            c, m = weiszfeld(points, weights, kmeans_init(points, weights, k, num_clusters),
+                             num_iters)
+        return c, m, objective(points, weights, c, squared=method == "kmeans")
+
+    if restarts == 1:
+        c, m, _ = one(key)
+        return c, m
+    cs, ms, obj = jax.vmap(one)(jax.random.split(key, restarts))
+    best = jnp.argmin(obj)
+    return cs[best], ms[best]
+
+
+__all__ = ["METHODS", "objective", "weiszfeld", "greedy_facility", "select_centers"]

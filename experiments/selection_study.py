@@ -1,0 +1,79 @@
+"""Intention selection study (issue 15, item 1), on the VALIDATION split only.
+
+For a shipped model (its own exported banks, as evaluate.py uses them) this evaluates the
+whole pipeline at K = 20 with each way of choosing the eq. 15-16 centres
+(`intent.selection`, `intent.selection_restarts`) and inclination temperatures
+(`intent.temperature`), and reports the oracle: the distance from the truth to the best of
+all decoded coarse intentions, beside the best of the 20 chosen (minFDE_20).
+One JSON line per run goes to stdout and to --out.
+
+  python experiments/selection_study.py --checkpoint checkpoints/sdd --data-root ../shared/data \\
+      --out results/selection/sdd.jsonl
+"""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+VARIANTS = [
+    {},                                                             # the paper's chain
+    {"intent.selection_restarts": 8},
+    {"intent.selection": "kmedians"},
+    {"intent.selection": "kmedians", "intent.selection_restarts": 8},
+    {"intent.selection": "facility"},
+    {"intent.temperature": 0.5},
+    {"intent.temperature": 2.0},
+    {"intent.selection": "facility", "intent.temperature": 0.5},
+    {"intent.selection": "facility", "intent.temperature": 2.0},
+    {"intent.selection": "facility", "intent.temperature": 4.0},
+]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--data-root")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+
+    import jax
+    import jax.numpy as jnp
+
+    from dpiu_jax import config as config_lib
+    from dpiu_jax import evaluation, model
+    from dpiu_jax.data import load_split
+    from dpiu_jax.train import loop, stages
+
+    cfg, params, banks, _ = evaluation.load_checkpoint(args.checkpoint)
+    val = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)
+    banks = evaluation.ready_banks(params, banks, cfg)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    out = open(args.out, "w")
+
+    def emit(rec):
+        line = json.dumps(dict(dataset=cfg.data.dataset, split="val", n=len(val),
+                               checkpoint=args.checkpoint, **rec))
+        print(line, flush=True)
+        out.write(line + "\n")
+
+    @jax.jit
+    def oracle(batch):
+        inputs, fut, frame = stages.prepare(batch, cfg, None)
+        coarse, _, _ = model.coarse_intentions(params, banks, inputs, cfg)
+        err = jnp.linalg.norm(jnp.concatenate(coarse, 1) - fut[:, None, -1], axis=-1).min(-1)
+        return err * frame.scale
+
+    (orc,) = loop.map_rows(val, evaluation.EVAL_BATCH, lambda b, i: oracle(b))
+    emit(dict(oracle_min_over_all_coarse_intentions=float(orc.mean()),
+              coarse_per_agent=int(sum(cfg.intent.num_retrieved))))
+    for ov in VARIANTS:
+        c = config_lib.replace(cfg, **ov) if ov else cfg
+        res, _ = evaluation.evaluate_model(c, params, banks, val, [20])
+        emit(dict(overrides=ov, **{k: res[k] for k in ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")}))
+    out.close()
+
+
+if __name__ == "__main__":
+    main()
