@@ -6,7 +6,7 @@ so every length below that acts in the model frame is in units of 20 px: θ = 0.
 label threshold 4 (= 80 px), noise 0.25 (= 5 px), KDE bandwidth 0.75 (= 15 px). Predictions
 are mapped back, so every reported number is in pixels.
 
-Training follows MemoNet's schedule length with early stopping on validation (LONG_SCHEDULE).
+Training: 150 / 2 / 100 / 100 epochs with early stopping on validation (LONG_SCHEDULE).
 
 The exported bank adds mirror images of the (already time-reversed) training samples
 (`memory.export_augment`, adopted where it lowers the validation minFDE_20 by more than 1 %):
@@ -15,14 +15,15 @@ The exported bank adds mirror images of the (already time-reversed) training sam
 from dpiu_jax.config import (Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig,
                              ScaleConfig, TrainConfig)
 
-# MemoNet's length (600 epochs per stage), validated every 5 epochs, a stage stopping 50 epochs
-# after its best validation score. The addresser stages run 1024 agents per step with the
-# learning rates scaled by sqrt(1024 / 256) = 2. The short schedule of the first shipped
+# 150 autoencoder epochs and 100 addresser and cGAN epochs (MemoNet: 600 per stage; this is
+# what fits one 3-hour working session on 2 CPU cores with the decays completing), validated
+# every 5 epochs, a stage stopping 30 epochs after its best validation score. The addresser
+# stages run 1024 agents per step with the learning rates scaled by sqrt(1024 / 256) = 2. The short schedule of the first shipped
 # model: --set train.ae_epochs=20 --set train.addr_warm_epochs=1 --set train.addr_epochs=1
 # --set train.gan_epochs=6 --set train.eval_every=1 --set train.patience=0
 # --set train.addr_batch_size=0 --set train.addr_warm_lr=0.001 --set train.addr_lr=0.0001
-LONG_SCHEDULE = dict(ae_epochs=600, addr_warm_epochs=2, addr_epochs=600, gan_epochs=600,
-                     eval_every=5, patience=50, addr_warm_lr=2e-3, addr_lr=2e-4)
+LONG_SCHEDULE = dict(ae_epochs=150, addr_warm_epochs=2, addr_epochs=100, gan_epochs=100,
+                     eval_every=5, patience=30, addr_warm_lr=2e-3, addr_lr=2e-4)
 
 
 def get_config():

@@ -259,44 +259,49 @@ def bench_train(cfg, params, banks, train_samples, steps):
     """Samples/s of each stage's jitted step on real training batches, fresh states, called
     as `train.loop.Trainer` calls it: the addresser and cGAN steps get their batch's
     precomputed `stages.Frozen` rows (its one-off cost per stage is reported separately as
-    `frozen_features`, samples/s over the bench batches)."""
+    `frozen_features`, samples/s over the bench batches), at each stage's configured batch
+    size (`train.addr_batch_size` for the addresser)."""
     import jax
 
     from dpiu_jax.data import iterate_batches
     from dpiu_jax.train import loop, stages
 
+    def batches_of(bs):
+        out = []
+        for e in range(steps + 1):               # enough batches even for a tiny split
+            for b in iterate_batches(train_samples, bs, shuffle=True, seed=cfg.train.seed, epoch=e):
+                out.append(b)
+                if len(out) > steps:
+                    return out
+        return out
+
     bs = cfg.train.batch_size
-    batches = []
-    for e in range(steps + 1):                   # enough batches even for a tiny split
-        for b in iterate_batches(train_samples, bs, shuffle=True, seed=cfg.train.seed, epoch=e):
-            batches.append(b)
-            if len(batches) > steps:
-                break
-        if len(batches) > steps:
-            break
+    bs_addr = cfg.train.addr_batch_size or bs
+    batches = {b: batches_of(b) for b in {bs, bs_addr}}
     run = loop.fresh_run(cfg)
     ae_params = params["ae"]
     key = jax.random.key(cfg.train.seed)
     res, comp = {}, {}
 
     ff = jax.jit(functools.partial(stages.frozen_features, cfg=cfg))
-    _block(ff(ae_params, banks, batches[0]))
+    _block(ff(ae_params, banks, batches[bs][0]))
     t0 = time.perf_counter()
-    frozen = [jax.tree.map(np.asarray, ff(ae_params, banks, b)) for b in batches]
+    frozen = {b: [jax.tree.map(np.asarray, ff(ae_params, banks, x)) for x in batches[b]]
+              for b in batches}
     dt = time.perf_counter() - t0
-    res["frozen_features"] = {"samples_per_second": len(batches) * bs / dt, "batch_size": bs,
-                              "steps": len(batches), "note": "once per stage, not per step"}
+    n_rows = sum(len(v) * b for b, v in batches.items())
+    res["frozen_features"] = {"samples_per_second": n_rows / dt, "note": "once per stage, not per step"}
 
-    def measure(step, state, extra, n_state, frozen_of):
+    def measure(step, state, extra, n_state, frozen_of, bs):
         fn = jax.jit(step)
-        b0 = batches[0]
+        bl = batches[bs]
         t0 = time.perf_counter()
-        c = fn.lower(*state, *extra, b0, key, *frozen_of(0)).compile()
+        c = fn.lower(*state, *extra, bl[0], key, *frozen_of(0)).compile()
         comp = time.perf_counter() - t0
-        st = c(*state, *extra, b0, key, *frozen_of(0))[:n_state]        # warm-up step
+        st = c(*state, *extra, bl[0], key, *frozen_of(0))[:n_state]        # warm-up step
         _block(st)
         t0 = time.perf_counter()
-        for i, b in enumerate(batches[1:steps + 1]):
+        for i, b in enumerate(bl[1:steps + 1]):
             st = c(*st, *extra, b, jax.random.fold_in(key, i), *frozen_of(i + 1))[:n_state]
         _block(st)
         dt = time.perf_counter() - t0
@@ -304,14 +309,14 @@ def bench_train(cfg, params, banks, train_samples, steps):
                 "batch_size": bs, "steps": steps}, comp
 
     res["ae"], comp["train_ae"] = measure(
-        functools.partial(stages.ae_step, cfg=cfg), (run["ae"],), (), 1, lambda i: ())
+        functools.partial(stages.ae_step, cfg=cfg), (run["ae"],), (), 1, lambda i: (), bs)
     for warm, name in ((True, "addr_warm"), (False, "addr")):
         res[name], comp[f"train_{name}"] = measure(
             functools.partial(stages.addr_step, cfg=cfg, warm=warm), (run["addr"],),
-            (ae_params, banks), 1, lambda i: (frozen[i],))
+            (ae_params, banks), 1, lambda i: (frozen[bs_addr][i],), bs_addr)
     res["gan"], comp["train_gan"] = measure(
         functools.partial(stages.gan_step, cfg=cfg), (run["gen"], run["disc"]),
-        (ae_params,), 2, lambda i: (stages.Frozen((frozen[i].query[0],), ()),))
+        (ae_params,), 2, lambda i: (stages.Frozen((frozen[bs][i].query[0],), ()),), bs)
     return res, comp
 
 
@@ -443,12 +448,17 @@ def main(argv=None):
     log(f"test split: {ts['seconds']:.3f} s, {ts['agents_per_second']:.1f} agents/s")
     st, st_comp = bench_stages(cfg, params, banks, samples, k, stage_calls, key)
     log("stages (ms/batch): " + ", ".join(f"{n} {v['ms_per_batch']:.2f}" for n, v in st.items()))
-    # training steps as a new training runs them: the dataset config's encoder flag
+    # training steps as a new training runs them: the dataset config's encoder settings and
+    # batch sizes, the checkpoint's networks
+    import dataclasses
+
     from dpiu_jax import config as config_lib
     from dpiu_jax.cli import load_config
-    fused = load_config(args.dataset).model.fused_encoders
-    tr, tr_comp = bench_train(config_lib.replace(cfg, **{"model.fused_encoders": fused}), params,
-                              banks, train_samples, train_steps)
+    ds_cfg = load_config(args.dataset)
+    train_cfg = config_lib.replace(cfg, **{"model.fused_encoders": ds_cfg.model.fused_encoders,
+                                           "model.nbr_fraction": ds_cfg.model.nbr_fraction},
+                                   train=dataclasses.replace(ds_cfg.train))
+    tr, tr_comp = bench_train(train_cfg, params, banks, train_samples, train_steps)
     log("train samples/s: " + ", ".join(f"{n} {v['samples_per_second']:.0f}" for n, v in tr.items()))
     pk = bench_peak_flops(1024 if quick else 4096, 3 if quick else 5)
     log(f"peak matmul: {pk['peak_flops'] / 1e9:.1f} GFLOP/s")

@@ -107,7 +107,8 @@ class MemoryConfig:
       theta_his, theta_des: redundancy thresholds on start / destination (data units).
       capacity: fixed bank size per scale; after filtering, a deterministic even subsample
         keeps at most this many items (keeps shipped checkpoints small).
-      store_dtype: dtype of the banks inside checkpoints.
+      store_dtype: dtype of the banks inside model checkpoints: 'float16', 'float32', or 'int8'
+        (keys and values as int8 with a float16 scale per row, `checkpoint.encode_banks`).
       export_augment: copies added to the training samples for the bank of the *exported*
         model only: 'reverse' (time reversal), 'mirror' (y -> -y); each doubles the set
         (`train.loop.bank_samples`). The addresser and cGAN stages train and select with the

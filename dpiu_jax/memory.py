@@ -176,6 +176,17 @@ def trim(bank: Bank, multiple: int = RETRIEVE_CHUNK) -> Bank:
     return Bank(*(x[:keep] for x in bank))
 
 
+def pad(bank: Bank, rows: int) -> Bank:
+    """Inverse of `trim` (host-side): the bank padded with invalid zero rows to `rows` rows."""
+    m = bank.valid.shape[0]
+    if m > rows:
+        raise ValueError(f"a bank of {m} rows does not fit {rows}")
+    if m == rows:
+        return bank
+    return Bank(*(np.concatenate([np.asarray(x), np.zeros((rows - m,) + x.shape[1:], x.dtype)])
+                  for x in bank))
+
+
 def gather(bank: Bank, indices: jax.Array) -> Bank:
     """Rows of every field of `bank` at `indices` (any shape [...]; result fields have shape
     [..., D]). Negative indices (the "no item" marker of `retrieve`) give row 0 with

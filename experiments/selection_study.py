@@ -9,6 +9,9 @@ One JSON line per run goes to stdout and to --out.
 
   python experiments/selection_study.py --checkpoint checkpoints/sdd --data-root ../shared/data \\
       --out results/selection/sdd.jsonl
+  # a subset of VARIANTS (by index) under other evaluation keys, no oracle:
+  python experiments/selection_study.py --checkpoint checkpoints/zara1 --data-root ../shared/data \\
+      --variants 0 8 --eval-seeds 1 2 3 --out results/selection/zara1_seeds.jsonl
 """
 import argparse
 import json
@@ -36,6 +39,9 @@ def main():
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--data-root")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--variants", type=int, nargs="+", help="indices into VARIANTS (default: all)")
+    ap.add_argument("--eval-seeds", type=int, nargs="+",
+                    help="evaluation keys (default: the config's train.eval_seed, with the oracle)")
     args = ap.parse_args()
 
     import jax
@@ -50,7 +56,7 @@ def main():
     val = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)
     banks = evaluation.ready_banks(params, banks, cfg)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    out = open(args.out, "w")
+    out = open(args.out, "w", buffering=1)
 
     def emit(rec):
         line = json.dumps(dict(dataset=cfg.data.dataset, split="val", n=len(val),
@@ -65,13 +71,17 @@ def main():
         err = jnp.linalg.norm(jnp.concatenate(coarse, 1) - fut[:, None, -1], axis=-1).min(-1)
         return err * frame.scale
 
-    (orc,) = loop.map_rows(val, evaluation.EVAL_BATCH, lambda b, i: oracle(b))
-    emit(dict(oracle_min_over_all_coarse_intentions=float(orc.mean()),
-              coarse_per_agent=int(sum(cfg.intent.num_retrieved))))
-    for ov in VARIANTS:
-        c = config_lib.replace(cfg, **ov) if ov else cfg
-        res, _ = evaluation.evaluate_model(c, params, banks, val, [20])
-        emit(dict(overrides=ov, **{k: res[k] for k in ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")}))
+    if not args.eval_seeds:
+        (orc,) = loop.map_rows(val, evaluation.EVAL_BATCH, lambda b, i: oracle(b))
+        emit(dict(oracle_min_over_all_coarse_intentions=float(orc.mean()),
+                  coarse_per_agent=int(sum(cfg.intent.num_retrieved))))
+    variants = [VARIANTS[i] for i in args.variants] if args.variants else VARIANTS
+    for seed in args.eval_seeds or [None]:
+        for ov in variants:
+            c = config_lib.replace(cfg, **ov) if ov else cfg
+            res, _ = evaluation.evaluate_model(c, params, banks, val, [20], eval_seed=seed)
+            emit(dict(overrides=ov, **({} if seed is None else {"eval_seed": seed}),
+                      **{k: res[k] for k in ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")}))
     out.close()
 
 

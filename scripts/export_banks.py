@@ -1,6 +1,7 @@
 """Re-export a trained model with other settings that need no retraining: the memory banks of
 other `memory.export_*` settings (`MemoryConfig.export_augment`, `export_capacity`) and the
-inference settings `intent.*` (eq. 12-21). The networks are copied unchanged; where the
+inference settings `intent.*` (eq. 12-21), and the storage format of the banks
+(`memory.store_dtype`, e.g. 'int8'). The networks are copied unchanged; where the
 memory settings change, the banks are rebuilt from the training samples by
 `train.loop.export_banks`, the function `Trainer.export` uses, otherwise they are copied too.
 
@@ -22,7 +23,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--data-root")
-    ap.add_argument("--set", action="append", default=[], metavar="memory.export_*|intent.*=VALUE")
+    ap.add_argument("--set", action="append", default=[], metavar="memory.export_*|memory.store_dtype|intent.*=VALUE")
     ap.add_argument("--dataset", help="take the memory.export_* and intent settings from "
                                       "configs/<dataset>.py")
     ap.add_argument("--out", required=True, help="workdir to write <out>/model into (must not hold one)")
@@ -38,22 +39,24 @@ def main():
         overrides = {}
         for kv in args.set:
             k, _, v = kv.partition("=")
-            if not k.startswith(("memory.export_", "intent.")):
-                raise ValueError(f"--set {kv}: only memory.export_* and intent.* settings can "
-                                 "change without retraining")
+            if not k.startswith(("memory.export_", "memory.store_dtype", "intent.")):
+                raise ValueError(f"--set {kv}: only memory.export_*, memory.store_dtype and "
+                                 "intent.* settings can change without retraining")
             overrides[k] = ast.literal_eval(v)
         if args.dataset:
             import configs
             ref = configs.load(args.dataset)
             overrides.update({"memory.export_augment": ref.memory.export_augment,
                               "memory.export_capacity": ref.memory.export_capacity,
+                              "memory.store_dtype": ref.memory.store_dtype,
                               "intent": ref.intent})
         if checkpoint.model_dir_for_write(args.out).exists():
             raise FileExistsError(f"{checkpoint.model_dir_for_write(args.out)} exists; "
                                   "choose a new --out")
         old, params, banks, meta = evaluation.load_checkpoint(args.checkpoint)
         cfg = config_lib.replace(old, **overrides)
-        if cfg.memory == old.memory:
+        export = lambda m: (m.export_augment, m.export_capacity)
+        if export(cfg.memory) == export(old.memory):
             new_banks, msgs = banks, []
         elif old.memory.export_augment:
             raise ValueError(f"{args.checkpoint} already ships an augmented bank; re-export "
@@ -64,6 +67,10 @@ def main():
         for r, bank in enumerate(new_banks):
             if int(np.asarray(bank.valid).sum()) < cfg.intent.prefilter[r]:
                 raise ValueError(f"scale {r}: the bank holds fewer items than the prefilter")
+        # load_checkpoint trimmed the padding; a model checkpoint holds banks of the full size
+        from dpiu_jax import memory
+        full = loop.empty_banks(cfg, exported=True)
+        new_banks = tuple(memory.pad(b, f.valid.shape[0]) for b, f in zip(new_banks, full))
         meta = dict(meta, config=config_lib.to_dict(cfg),
                     exported_from=str(args.checkpoint), export_banks=msgs)
         checkpoint.save_model(args.out, params, new_banks, meta, cfg.memory.store_dtype)

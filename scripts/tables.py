@@ -254,6 +254,94 @@ def tune_table():
         rows.append(f"| {d} | " + " | ".join(cells) + f" | {ship} |")
     return "\n".join(rows) if len(rows) > 2 else "(not generated yet: run experiments/tune_inference.sh)"
 
+SELECTION = [({}, "paper: k-means (eq. 15-16)"), ({"intent.selection_restarts": 8}, "k-means, 8 restarts"),
+             ({"intent.selection": "kmedians"}, "k-medians"),
+             ({"intent.selection": "kmedians", "intent.selection_restarts": 8}, "k-medians, 8 restarts"),
+             ({"intent.selection": "facility"}, "facility location"),
+             ({"intent.temperature": 0.5}, "k-means, temperature 0.5"),
+             ({"intent.temperature": 2.0}, "k-means, temperature 2"),
+             ({"intent.selection": "facility", "intent.temperature": 0.5}, "facility, temperature 0.5"),
+             ({"intent.selection": "facility", "intent.temperature": 2.0}, "facility, temperature 2"),
+             ({"intent.selection": "facility", "intent.temperature": 4.0}, "facility, temperature 4")]
+
+
+def selection_table():
+    """Validation minFDE_20 (and the benchmark's ADE) of each intention selection, with the
+    oracle (the best of all ~540 coarse intentions), results/selection/<d>.jsonl."""
+    runs = {d: _jsonl(f"results/selection/{d}.jsonl") for d in DATASETS}
+    runs = {d: r for d, r in runs.items() if r}
+    if not runs:
+        return "(not generated yet: run experiments/selection_study.py)"
+    ds = list(runs)
+    rows = ["| selection (validation, K = 20) | " + " | ".join(f"{d} ADE / FDE" for d in ds) + " |",
+            "|---|" + "---:|" * len(ds)]
+    for ov, name in SELECTION:
+        cells = []
+        for d in ds:
+            hit = [r for r in runs[d] if r.get("overrides") == ov]
+            base = [r for r in runs[d] if r.get("overrides") == {}]
+            if not hit:
+                cells.append("-")
+                continue
+            a, f = headline(hit[0])
+            rel = "" if not ov or not base else f" ({100 * (hit[0]['minFDE_20'] / base[0]['minFDE_20'] - 1):+.1f}%)"
+            cells.append(f"{a:.3f} / {f:.3f}{rel}")
+        rows.append(f"| {name} | " + " | ".join(cells) + " |")
+    orc = []
+    for d in ds:
+        o = [r for r in runs[d] if "oracle_min_over_all_coarse_intentions" in r]
+        orc.append(f"FDE {o[0]['oracle_min_over_all_coarse_intentions']:.3f}" if o else "-")
+    rows.append("| oracle: best of all coarse intentions | " + " | ".join(orc) + " |")
+    return "\n".join(rows)
+
+def train_speed_table():
+    """Training samples/s per stage, old and new code back to back
+    (benchmarks/train_speed.py -> results/train_speed/sdd.json), with the issue's figures."""
+    p = Path("results/train_speed/sdd.json")
+    if not p.exists():
+        return "(not generated yet: run benchmarks/train_speed.py)"
+    r = json.loads(p.read_text())
+    med, issue = r["median_samples_per_second"], {"ae": 1158, "addr_warm": 1001, "addr": 539, "gan": 3213}
+    bs = {k: v.get("batch_size") for k, v in r["runs"]["new"][0].items()}
+    rows = ["| stage (SDD) | previous code (samples/s) | this code (samples/s) | speed-up | issue 15's figure | target (3x) |",
+            "|---|---:|---:|---:|---:|---:|"]
+    for k in ("ae", "addr_warm", "addr", "gan"):
+        if k in med["old"] and k in med["new"]:
+            rows.append(f"| {k} (batch {bs.get(k)}) | {med['old'][k]:.0f} | {med['new'][k]:.0f} | "
+                        f"{r['speedup'][k]:.2f}x | {issue[k]} | {3 * med['old'][k]:.0f} |")
+    if "frozen_features" in med["new"]:
+        rows.append(f"| queries + candidates of the frozen encoders, once per stage | - | "
+                    f"{med['new']['frozen_features']:.0f} | | | |")
+    return "\n".join(rows)
+
+def schedule_table():
+    """Short against long schedule per trained dataset: epochs run (configured), best validation
+    score and wall time per stage, from the exported models' metadata copied to
+    results/train_logs/<d>_{short,long}_meta.json and the long run's <d>_long_metrics.jsonl."""
+    rows = ["| dataset | stage | short: epochs, best val, wall s (s/epoch) | long: epochs run / configured (best), best val, wall s (s/epoch) |",
+            "|---|---|---|---|"]
+    found = False
+    for d in DATASETS:
+        ps, pl = Path(f"results/train_logs/{d}_short_meta.json"), Path(f"results/train_logs/{d}_long_meta.json")
+        if not (ps.exists() and pl.exists()):
+            continue
+        found = True
+        ms, ml = json.loads(ps.read_text()), json.loads(pl.read_text())
+        recs = _jsonl(f"results/train_logs/{d}_long_metrics.jsonl")
+        for st in ("ae", "addr_warm", "addr", "gan"):
+            es = ms["config"]["train"][f"{st}_epochs"]
+            el = ml["config"]["train"][f"{st}_epochs"]
+            run = max([r["epoch"] for r in recs if r.get("stage") == st] or [0])
+            be = ml.get("best_epoch", {}).get(st)
+            bs, bl = ms["best"].get(st), ml["best"].get(st)
+            ws, wl = ms["seconds"].get(st, 0.0), ml["seconds"].get(st, 0.0)
+            cell_s = f"{es}, {bs:.3f}, {ws:.0f} ({ws / max(es, 1):.1f})" if bs is not None else f"{es}, -, {ws:.0f} ({ws / max(es, 1):.1f})"
+            cell_l = (f"{run} / {el}" + (f" (best {be})" if be else "") +
+                      (f", {bl:.3f}" if bl is not None else ", -") + f", {wl:.0f} ({wl / max(run, 1):.1f})")
+            rows.append(f"| {d} | {st} | {cell_s} | {cell_l} |")
+        rows.append(f"| {d} | all | {sum(ms['seconds'].values()) / 60:.1f} min | {sum(ml['seconds'].values()) / 60:.1f} min |")
+    return "\n".join(rows) if found else "(no long-schedule model yet)"
+
 
 def bench_table():
     p = Path("results/bench_sdd.json")
@@ -281,27 +369,40 @@ def bench_table():
     return "\n".join(rows)
 
 
+# MemoNet's released code run on this machine with the short schedule's budget and split,
+# checkpoints chosen on validation (issue 15: ADE of the FDE-best / minFDE_20, SDD test, pixels)
+MEMONET_CODE_EQUAL_BUDGET = {"sdd": (9.57, 14.14)}
+
+
 def headline_table():
-    """The README's one table: this project against the DPIU paper, MemoNet and the
-    constant-velocity baseline, test splits (ADE / FDE; the protocol is in the README)."""
-    recs, cv = load("models/*.json"), load("baselines/cv_*.json")
-    rows = ["| dataset | units | test agents | this project, K = 20 | DPIU paper, K = 20 | MemoNet, K = 20 | constant velocity, K = 1 |",
-            "|---|---|---:|---|---|---|---|"]
+    """The README's one table: the short-schedule models (results/models_short/, or
+    results/models/ where no long-schedule model replaced them) beside the long-schedule ones
+    (results/models/ where results/models_short/ holds the earlier), the DPIU and MemoNet papers,
+    MemoNet's code at the short budget on this machine, and constant velocity; test splits."""
+    recs, short, cv = load("models/*.json"), load("models_short/*.json"), load("baselines/cv_*.json")
+    rows = ["| dataset | units | test agents | short schedule | long schedule | DPIU paper | MemoNet paper "
+            "| MemoNet's code, short budget, this machine | constant velocity, K = 1 |",
+            "|---|---|---:|---|---|---|---|---|---|"]
     pair = lambda af: f"{af[0]:.2f} / {af[1]:.2f}"
+    fmt = lambda r: "{:.3f} / {:.3f}".format(*headline(r))
     for d in DATASETS:
         r, c = recs.get(d), cv.get(d)
-        ours = "{:.3f} / {:.3f}".format(*headline(r)) if r else "not trained yet"
+        s_r = short.get(d, r)
+        long_ = fmt(r) + " (shipped)" if d in short and r else "not trained yet"
         n = r["n"] if r else (c["n"] if c else "")
         units = (r or c or {}).get("units", "")
         cvc = f"{c['minADE_1']:.3f} / {c['minFDE_1']:.3f}" if c else "-"
-        rows.append(f"| {d} | {units} | {n} | {ours} | {pair(PAPER[d])} | "
-                    f"{pair(MEMONET[d]) if d in MEMONET else '-'} | {cvc} |")
+        mc = pair(MEMONET_CODE_EQUAL_BUDGET[d]) if d in MEMONET_CODE_EQUAL_BUDGET else "-"
+        rows.append(f"| {d} | {units} | {n} | {fmt(s_r) + ('' if d in short else ' (shipped)') if s_r else '-'} "
+                    f"| {long_} | {pair(PAPER[d])} | {pair(MEMONET[d]) if d in MEMONET else '-'} | {mc} | {cvc} |")
     if all(d in recs for d in ETH):
-        a = sum(headline(recs[d])[0] for d in ETH) / 5
-        f = sum(headline(recs[d])[1] for d in ETH) / 5
+        avg = lambda rs: tuple(sum(headline(rs[d])[i] for d in ETH) / 5 for i in (0, 1))
+        s_all = {d: short.get(d, recs[d]) for d in ETH}
+        l_all = "{:.3f} / {:.3f}".format(*avg(recs)) if all(d in short for d in ETH) else "-"
         cva = (f"{sum(cv[d]['minADE_1'] for d in ETH) / 5:.3f} / {sum(cv[d]['minFDE_1'] for d in ETH) / 5:.3f}"
                if all(d in cv for d in ETH) else "-")
-        rows.append(f"| ETH-UCY average | m | | {a:.3f} / {f:.3f} | 0.18 / 0.32 | 0.21 / 0.35 | {cva} |")
+        rows.append(f"| ETH-UCY average | m | | {'{:.3f} / {:.3f}'.format(*avg(s_all))} | {l_all} | 0.18 / 0.32 "
+                    f"| 0.21 / 0.35 | - | {cva} |")
     return "\n".join(rows)
 
 
@@ -397,7 +498,8 @@ def compact_table():
 
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
-          "bench": bench_table, "bank": bank_table,
+          "bench": bench_table, "bank": bank_table, "selection": selection_table,
+          "train_speed": train_speed_table, "schedule": schedule_table,
           "tune": tune_table, "headline": headline_table, "perf": perf_table,
           "profile": profile_table, "py312": py312_table, "compact": compact_table}
 

@@ -7,6 +7,7 @@ Layout of a workdir:
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.metadata
 import platform
@@ -133,6 +134,42 @@ def cast_banks(banks, dtype):
     return jax.tree.map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, banks)
 
 
+def _int8_rows(x):
+    """[n, D] float -> (int8 [n, D], float16 scale [n]) with x ~ q * scale (per-row max-abs)."""
+    s = (jnp.max(jnp.abs(x), axis=1) / 127).astype(jnp.float16)
+    s = jnp.where(s == 0, jnp.float16(1), s)
+    q = jnp.clip(jnp.round(x / s.astype(jnp.float32)[:, None]), -127, 127).astype(jnp.int8)
+    return q, s
+
+
+def encode_banks(banks, store_dtype: str):
+    """The banks as stored in a model checkpoint: float arrays cast to `store_dtype`
+    ('float32', 'float16'), or with 'int8' the keys and values as int8 with one float16 scale
+    per row ({"keys", "key_scale", "values", "value_scale"} replacing the two arrays; starts and
+    destinations float16)."""
+    if store_dtype != "int8":
+        return cast_banks(banks, jnp.dtype(store_dtype))
+    out = []
+    for b in banks:
+        kq, ks = _int8_rows(jnp.asarray(b.keys, jnp.float32))
+        vq, vs = _int8_rows(jnp.asarray(b.values, jnp.float32))
+        out.append({"keys": kq, "key_scale": ks, "values": vq, "value_scale": vs,
+                    "starts": jnp.asarray(b.starts, jnp.float16),
+                    "dests": jnp.asarray(b.dests, jnp.float16), "valid": b.valid})
+    return tuple(out)
+
+
+def decode_banks(stored, store_dtype: str, like_banks):
+    """Inverse of `encode_banks`: float32 `memory.Bank`s (of the type of `like_banks`)."""
+    if store_dtype != "int8":
+        return cast_banks(stored, jnp.float32)
+    f32 = lambda x: jnp.asarray(x, jnp.float32)
+    return tuple(type(lb)(f32(d["keys"]) * f32(d["key_scale"])[:, None],
+                          f32(d["values"]) * f32(d["value_scale"])[:, None],
+                          f32(d["starts"]), f32(d["dests"]), jnp.asarray(d["valid"], bool))
+                 for d, lb in zip(stored, like_banks))
+
+
 def model_dir(path: str | Path) -> Path:
     """Accept a workdir (holding model/) or a model directory itself."""
     p = Path(path)
@@ -142,7 +179,7 @@ def model_dir(path: str | Path) -> Path:
 def save_model(path: str | Path, params: dict, banks: tuple, meta: dict, store_dtype: str) -> None:
     m = Manager(model_dir_for_write(path), max_to_keep=1)
     step = (m.latest() or 0) + 1
-    m.save(step, {"params": params, "banks": cast_banks(banks, jnp.dtype(store_dtype))}, meta)
+    m.save(step, {"params": params, "banks": encode_banks(banks, store_dtype)}, meta)
     m.close()
 
 
@@ -156,10 +193,10 @@ def load_model(path: str | Path, like_params: dict, like_banks: tuple, store_dty
     if not d.is_dir():
         raise CheckpointError(f"{path}: no model checkpoint here (expected {d}/<step>/)")
     m = Manager(d, max_to_keep=1)
-    like = {"params": like_params, "banks": cast_banks(like_banks, jnp.dtype(store_dtype))}
+    like = {"params": like_params, "banks": jax.eval_shape(functools.partial(encode_banks, store_dtype=store_dtype), like_banks)}
     state, meta = m.restore(like)
     m.close()
-    return state["params"], cast_banks(state["banks"], jnp.float32), meta
+    return state["params"], decode_banks(state["banks"], store_dtype, like_banks), meta
 
 
 def read_model_meta(path: str | Path) -> dict:
@@ -173,4 +210,4 @@ def read_model_meta(path: str | Path) -> dict:
 
 
 __all__ = ["CheckpointError", "Manager", "versions", "checksums", "verify", "save_model", "load_model", "read_model_meta",
-           "model_dir", "cast_banks"]
+           "model_dir", "cast_banks", "encode_banks", "decode_banks"]

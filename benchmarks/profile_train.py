@@ -1,0 +1,79 @@
+"""What an autoencoder training step is made of: forward + backward times of its pieces.
+
+    python benchmarks/profile_train.py --json results/profile/train_pieces.json
+
+Random inputs of SDD's shapes (batch 256, 8 neighbours, 12 % of them valid, feature width 32):
+the social encoder of each window as the Linen module, fused, and fused with packed neighbours;
+its trajectory GRU alone over all nine nodes; the message part alone (the node encoder
+replaced by a constant). Each is `jax.grad` of the summed squared output, jitted, median of 20
+calls after one warm-up. Run it with nothing else on the machine.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+B, N, F, C = 256, 8, 32, 16
+
+
+def _time(fn, *args, calls=20):
+    import jax
+    jax.block_until_ready(fn(*args))
+    ts = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(ts)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", required=True)
+    args = ap.parse_args(argv)
+    import flax.linen as nn
+    import jax
+    import jax.numpy as jnp
+
+    from dpiu_jax.nn import encoders as E
+
+    key = jax.random.key(0)
+    out = {}
+    for t in (8, 6, 4):
+        past = jax.random.normal(key, (B, t, 2))
+        nbr = jax.random.normal(jax.random.key(1), (B, N, t, 2))
+        mask = jax.random.bernoulli(jax.random.key(2), 0.12, (B, N))
+        p = E.SocialEncoder(F, C, 1).init(key, past, nbr, mask)
+        row = {}
+        for name, mod in (("linen", E.SocialEncoder(F, C, 1)),
+                          ("fused", E.SocialEncoder(F, C, 1, fused=True)),
+                          ("fused_packed_0.25", E.SocialEncoder(F, C, 1, fused=True, nbr_fraction=0.25))):
+            g = jax.jit(jax.grad(lambda p, m=mod: (m.apply(p, past, nbr, mask) ** 2).sum()))
+            row[f"social_{name}_ms"] = _time(g, p)
+        gru = nn.RNN(nn.GRUCell(F), return_carry=True)
+        x = jax.random.normal(key, (B * (N + 1), t, C))
+        gp = {"params": {"cell": p["params"]["node_encoder"]["GRUCell_0"]}}
+        row["node_gru_all_nodes_ms"] = _time(jax.jit(jax.grad(lambda gp: (gru.apply(gp, x)[0] ** 2).sum())), gp)
+        orig = E.st_encode
+        E.st_encode = lambda pp, x, c: x[..., 0, :1] * jnp.ones((F,))
+        try:
+            g = jax.jit(jax.grad(lambda p: (E.social_encode(p["params"], past, nbr, mask, C, 1) ** 2).sum()))
+            row["social_fused_messages_only_ms"] = _time(g, p)
+        finally:
+            E.st_encode = orig
+        out[f"window_{t}"] = row
+        print(t, {k: round(v, 1) for k, v in row.items()}, flush=True)
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps({"batch": B, "neighbours": N, "valid_fraction": 0.12,
+                                           "forward_backward_ms": out,
+                                           "jax": jax.__version__}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""Intention selections (dpiu_jax/selection.py) against SciPy and slow NumPy references."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from dpiu_jax import config as config_lib
+from dpiu_jax import intent, selection
+from dpiu_jax.config import IntentConfig
+
+
+def cloud(seed, n=60):
+    rng = np.random.default_rng(seed)
+    x = np.concatenate([rng.normal(c, 1.5, (n // 3, 2)) for c in ((0, 0), (20, 5), (5, 25))])
+    return x.astype(np.float32), rng.uniform(0.1, 2.0, len(x)).astype(np.float32)
+
+
+def test_weiszfeld_reaches_scipys_weighted_geometric_median():
+    x, w = cloud(0)
+    c, m = selection.weiszfeld(jnp.asarray(x), jnp.asarray(w), jnp.asarray(x[:1]), 200)
+    ref = minimize(lambda c: np.sum(w * np.linalg.norm(x - c, axis=1)), x.mean(0),
+                   method="Nelder-Mead", options={"xatol": 1e-6, "fatol": 1e-8}).x
+    np.testing.assert_allclose(np.asarray(c)[0], ref, atol=1e-2)
+    np.testing.assert_allclose(float(m[0]), w.sum(), rtol=1e-6)
+
+
+def numpy_greedy(x, w, k):
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    chosen = [int(np.argmin(np.where(w > 0, d @ w, np.inf)))]
+    cur = d[chosen[0]].copy()
+    for _ in range(k - 1):
+        gain = np.maximum(cur[None] - d, 0) @ w
+        j = int(np.argmax(np.where(w > 0, gain, -1)))
+        chosen.append(j)
+        cur = np.minimum(cur, d[j])
+    return x[chosen]
+
+
+def test_greedy_facility_matches_numpy_and_never_picks_padding():
+    x, w = cloud(1)
+    w[::4] = 0.0                                   # padding rows
+    got = np.asarray(selection.greedy_facility(jnp.asarray(x), jnp.asarray(w), 6))
+    np.testing.assert_allclose(got, numpy_greedy(x.astype(np.float64), w.astype(np.float64), 6),
+                               atol=1e-5)
+    padded = {tuple(r) for r in x[w == 0]}
+    assert not any(tuple(r) in padded for r in got)
+
+
+@pytest.mark.parametrize("method", ["kmeans", "kmedians"])
+def test_restarts_keep_the_run_of_lowest_objective(method):
+    x, w = jnp.asarray(cloud(2)[0]), jnp.asarray(cloud(2)[1])
+    key = jax.random.key(7)
+    best_c, _ = selection.select_centers(x, w, key, 5, 10, method, restarts=6)
+    runs = [selection.select_centers(x, w, k, 5, 10, method)[0]
+            for k in jax.random.split(key, 6)]
+    objs = [float(selection.objective(x, w, c, squared=method == "kmeans")) for c in runs]
+    np.testing.assert_allclose(np.asarray(best_c), np.asarray(runs[int(np.argmin(objs))]), atol=1e-6)
+
+
+def test_paper_selection_is_untouched_and_variants_run_in_the_chain():
+    """The default (k-means, one seed, temperature 1) gives the chain's old output exactly;
+    the variants give K valid intentions and probabilities."""
+    rng = np.random.default_rng(3)
+    coarse = tuple(jnp.asarray(rng.normal(0, 3, (4, n, 2)), jnp.float32) for n in (30, 36, 42))
+    scores = tuple(jnp.asarray(rng.uniform(-1, 1, (4, n)), jnp.float32) for n in (30, 36, 42))
+    cfg = IntentConfig(num_retrieved=(30, 36, 42), num_intentions=8, num_clusters=(3, 4, 5))
+    key = jax.random.key(0)
+    a = intent.predict_intentions(coarse, scores, key, cfg, 8)
+    b = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, temperature=1.0), 8)
+    np.testing.assert_array_equal(np.asarray(a[0]), np.asarray(b[0]))
+    for ov in ({"selection": "kmedians"}, {"selection": "facility"},
+               {"selection_restarts": 4}, {"temperature": 0.5}):
+        ints, probs = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, **ov), 8)
+        assert ints.shape == (4, 8, 2) and np.isfinite(np.asarray(ints)).all()
+        np.testing.assert_allclose(np.asarray(probs).sum(-1), 1.0, rtol=1e-5)
+
+
+def test_unknown_selection_is_refused():
+    with pytest.raises(ValueError, match="unknown selection method"):
+        selection.select_centers(jnp.zeros((4, 2)), jnp.ones(4), jax.random.key(0), 2, 3, "median")
