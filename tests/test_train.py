@@ -228,3 +228,24 @@ def test_precomputed_frozen_features_give_the_same_addresser_and_gan_steps(train
            for fr in (None, stages.Frozen((frozen.query[0],), ()))]
     for a, b in zip(_leaves(out[0]), _leaves(out[1])):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
+
+
+def test_int8_banks_round_trip_within_half_a_step(trained, tmp_path):
+    """memory.store_dtype='int8': every key and value comes back within half a quantisation
+    step of its row (max |x| / 127 / 2, plus float16 rounding of the scale), the valid mask and
+    the networks exactly (the size is measured on the real checkpoints, not here)."""
+    from dpiu_jax.train import loop as loop_
+    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    full = loop_.empty_banks(cfg, exported=True)
+    from dpiu_jax import memory
+    banks = tuple(memory.pad(b, f.valid.shape[0]) for b, f in zip(banks, full))
+    checkpoint.save_model(tmp_path / "q", params, banks, meta, "int8")
+    p2, b2, _ = checkpoint.load_model(tmp_path / "q", params, full, "int8")
+    for x, y in zip(_leaves(params), _leaves(p2)):
+        np.testing.assert_array_equal(x, y)
+    for b, q in zip(banks, b2):
+        np.testing.assert_array_equal(np.asarray(b.valid), np.asarray(q.valid))
+        for a, c in ((b.keys, q.keys), (b.values, q.values)):
+            a, c = np.asarray(a, np.float32), np.asarray(c)
+            step = np.abs(a).max(1, keepdims=True) / 127
+            assert (np.abs(a - c) <= 0.5 * step * 1.01 + 1e-6).all()
