@@ -25,7 +25,11 @@ EXPORT = {
 # L^r = 120/180/240 as on SDD lowers the validation minFDE_20 of univ, zara1 and zara2 by
 # 1.5-2.0 % and raises eth and hotel's, which keep the paper's 320/400/480 and omega.
 UCY_INTENT = dict(omega=(8.0, 7.0, 6.0), num_retrieved=(120, 180, 240), prefilter=(150, 225, 300))
-INTENT = {"univ": UCY_INTENT, "zara1": UCY_INTENT, "zara2": UCY_INTENT}
+# The intention selection study (results/selection/, docs/experiments.md): greedy facility
+# location with k-median steps on inclinations at temperature 2 lowers the validation minFDE_20 of
+# zara1 by 1.8 % (2.4 % over three more evaluation keys) and of zara2 by 1.3 %.
+ZARA_INTENT = dict(UCY_INTENT, selection="facility", temperature=2.0)
+INTENT = {"univ": UCY_INTENT, "zara1": ZARA_INTENT, "zara2": ZARA_INTENT}
 
 # MemoNet's ETH-UCY length (100 epochs), validated every 5 epochs, a stage stopping 25 epochs
 # after its best validation score; addresser stages at 1024 agents per step, learning rates x2.

@@ -10,6 +10,8 @@ memory settings change, the banks are rebuilt from the training samples by
       --out runs/zara1_export          # writes runs/zara1_export/model
   python scripts/export_banks.py --checkpoint runs/sdd --dataset sdd --out runs/sdd_export
                                        # the memory.export_* and intent settings of configs/sdd.py
+  python scripts/export_banks.py --checkpoint checkpoints/zara1 --in-place \\
+      --set "intent.selection='facility'" --set intent.temperature=2.0   # metadata only
 """
 import argparse
 import ast
@@ -26,7 +28,9 @@ def main():
     ap.add_argument("--set", action="append", default=[], metavar="memory.export_*|memory.store_dtype|intent.*=VALUE")
     ap.add_argument("--dataset", help="take the memory.export_* and intent settings from "
                                       "configs/<dataset>.py")
-    ap.add_argument("--out", required=True, help="workdir to write <out>/model into (must not hold one)")
+    ap.add_argument("--out", help="workdir to write <out>/model into (must not hold one)")
+    ap.add_argument("--in-place", action="store_true",
+                    help="only intent.* settings: rewrite the checkpoint's metadata, arrays untouched")
     args = ap.parse_args()
     from dpiu_jax.cli import clear_errors
     with clear_errors():
@@ -50,6 +54,19 @@ def main():
                               "memory.export_capacity": ref.memory.export_capacity,
                               "memory.store_dtype": ref.memory.store_dtype,
                               "intent": ref.intent})
+        if args.in_place:
+            if any(not k.startswith("intent.") for k in overrides) or args.dataset:
+                raise ValueError("--in-place changes intent.* settings only (given with --set)")
+            meta = checkpoint.read_model_meta(args.checkpoint)
+            cfg = config_lib.replace(config_lib.from_dict(meta["config"]), **overrides)
+            meta = dict(meta, config=config_lib.to_dict(cfg))
+            meta.pop(checkpoint.CHECKSUMS, None)
+            checkpoint.rewrite_model_meta(args.checkpoint, meta)
+            print(f"[export] {args.checkpoint}: intent settings rewritten in place: "
+                  + ", ".join(sorted(overrides)))
+            return 0
+        if not args.out:
+            raise ValueError("--out is required (or --in-place for intent.* settings)")
         if checkpoint.model_dir_for_write(args.out).exists():
             raise FileExistsError(f"{checkpoint.model_dir_for_write(args.out)} exists; "
                                   "choose a new --out")

@@ -340,6 +340,14 @@ def schedule_table():
                       (f", {bl:.3f}" if bl is not None else ", -") + f", {wl:.0f} ({wl / max(run, 1):.1f})")
             rows.append(f"| {d} | {st} | {cell_s} | {cell_l} |")
         rows.append(f"| {d} | all | {sum(ms['seconds'].values()) / 60:.1f} min | {sum(ml['seconds'].values()) / 60:.1f} min |")
+        vs = {k: Path(f"results/schedule/{d}_val_{k}.json") for k in ("short", "long", "long_int8")}
+        vals = {k: json.loads(p.read_text()) for k, p in vs.items() if p.exists()}
+        cell = lambda r: (f"{r['minADE_20']:.3f} / {r['minFDE_20']:.3f} / {r['ADE_at_minFDE_20']:.3f}"
+                          if r else "-")
+        if "short" in vals and "long" in vals:
+            rows.append(f"| {d} | exported model on validation, minADE / minFDE / ADE@minFDE (K = 20) | "
+                        f"{cell(vals['short'])} | {cell(vals['long'])}"
+                        + (f"; int8 banks: {cell(vals['long_int8'])}" if "long_int8" in vals else "") + " |")
     return "\n".join(rows) if found else "(no long-schedule model yet)"
 
 
@@ -375,11 +383,13 @@ MEMONET_CODE_EQUAL_BUDGET = {"sdd": (9.57, 14.14)}
 
 
 def headline_table():
-    """The README's one table: the short-schedule models (results/models_short/, or
-    results/models/ where no long-schedule model replaced them) beside the long-schedule ones
-    (results/models/ where results/models_short/ holds the earlier), the DPIU and MemoNet papers,
-    MemoNet's code at the short budget on this machine, and constant velocity; test splits."""
-    recs, short, cv = load("models/*.json"), load("models_short/*.json"), load("baselines/cv_*.json")
+    """The README's one table: the shipped models (results/models/) beside the long-schedule
+    ones (results/models_long/: trained, evaluated on test for the record, shipped only where
+    validation preferred them, in which case results/models_short/ keeps the short one), the
+    DPIU and MemoNet papers, MemoNet's code at the short budget on this machine, and constant
+    velocity; test splits."""
+    recs, cv = load("models/*.json"), load("baselines/cv_*.json")
+    short, long_ = load("models_short/*.json"), load("models_long/*.json")
     rows = ["| dataset | units | test agents | short schedule | long schedule | DPIU paper | MemoNet paper "
             "| MemoNet's code, short budget, this machine | constant velocity, K = 1 |",
             "|---|---|---:|---|---|---|---|---|---|"]
@@ -387,22 +397,24 @@ def headline_table():
     fmt = lambda r: "{:.3f} / {:.3f}".format(*headline(r))
     for d in DATASETS:
         r, c = recs.get(d), cv.get(d)
-        s_r = short.get(d, r)
-        long_ = fmt(r) + " (shipped)" if d in short and r else "not trained yet"
+        if d in short:
+            s_cell, l_cell = fmt(short[d]), fmt(r) + " (shipped)"
+        else:
+            s_cell = fmt(r) + " (shipped)" if r else "-"
+            l_cell = fmt(long_[d]) + " (not shipped: worse on validation)" if d in long_ else "not trained yet"
         n = r["n"] if r else (c["n"] if c else "")
         units = (r or c or {}).get("units", "")
         cvc = f"{c['minADE_1']:.3f} / {c['minFDE_1']:.3f}" if c else "-"
         mc = pair(MEMONET_CODE_EQUAL_BUDGET[d]) if d in MEMONET_CODE_EQUAL_BUDGET else "-"
-        rows.append(f"| {d} | {units} | {n} | {fmt(s_r) + ('' if d in short else ' (shipped)') if s_r else '-'} "
-                    f"| {long_} | {pair(PAPER[d])} | {pair(MEMONET[d]) if d in MEMONET else '-'} | {mc} | {cvc} |")
+        rows.append(f"| {d} | {units} | {n} | {s_cell} | {l_cell} | {pair(PAPER[d])} | "
+                    f"{pair(MEMONET[d]) if d in MEMONET else '-'} | {mc} | {cvc} |")
     if all(d in recs for d in ETH):
-        avg = lambda rs: tuple(sum(headline(rs[d])[i] for d in ETH) / 5 for i in (0, 1))
-        s_all = {d: short.get(d, recs[d]) for d in ETH}
-        l_all = "{:.3f} / {:.3f}".format(*avg(recs)) if all(d in short for d in ETH) else "-"
+        avg = lambda rs: "{:.3f} / {:.3f}".format(*(sum(headline(rs[d])[i] for d in ETH) / 5 for i in (0, 1)))
         cva = (f"{sum(cv[d]['minADE_1'] for d in ETH) / 5:.3f} / {sum(cv[d]['minFDE_1'] for d in ETH) / 5:.3f}"
                if all(d in cv for d in ETH) else "-")
-        rows.append(f"| ETH-UCY average | m | | {'{:.3f} / {:.3f}'.format(*avg(s_all))} | {l_all} | 0.18 / 0.32 "
-                    f"| 0.21 / 0.35 | - | {cva} |")
+        l_avg = avg({d: long_.get(d) for d in ETH}) if all(d in long_ for d in ETH) else "-"
+        rows.append(f"| ETH-UCY average | m | | {avg({d: short.get(d, recs[d]) for d in ETH})} | {l_avg} "
+                    f"| 0.18 / 0.32 | 0.21 / 0.35 | - | {cva} |")
     return "\n".join(rows)
 
 

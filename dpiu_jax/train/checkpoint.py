@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
+import os
 import importlib.metadata
 import platform
 from pathlib import Path
@@ -197,6 +199,22 @@ def load_model(path: str | Path, like_params: dict, like_banks: tuple, store_dty
     state, meta = m.restore(like)
     m.close()
     return state["params"], decode_banks(state["banks"], store_dtype, like_banks), meta
+
+
+def rewrite_model_meta(path: str | Path, meta: dict) -> None:
+    """Replace the metadata (JSON) of a model checkpoint's latest step atomically, keeping its
+    array files and their recorded checksums: for inference settings, which no array depends on."""
+    d = model_dir(path)
+    m = Manager(d, max_to_keep=1)
+    step = m.latest()
+    m.close()
+    target = d / str(step) / "meta" / "metadata"
+    if step is None or not target.is_file():
+        raise CheckpointError(f"{path}: no model metadata at {target}")
+    old = json.loads(target.read_text())
+    tmp = target.with_name("metadata.tmp")
+    tmp.write_text(json.dumps({**meta, CHECKSUMS: old[CHECKSUMS]}))
+    os.replace(tmp, target)
 
 
 def read_model_meta(path: str | Path) -> dict:
