@@ -268,12 +268,14 @@ SELECTION = [({}, "paper: k-means (eq. 15-16)"), ({"intent.selection_restarts": 
 def selection_table():
     """Validation minFDE_20 (and the benchmark's ADE) of each intention selection, with the
     oracle (the best of all ~540 coarse intentions), results/selection/<d>.jsonl."""
-    runs = {d: _jsonl(f"results/selection/{d}.jsonl") for d in DATASETS}
+    names = DATASETS + ["sdd_long"]                  # sdd_long: the long-schedule SDD networks
+    runs = {d: [r for r in _jsonl(f"results/selection/{d}.jsonl") if "eval_seed" not in r] for d in names}
     runs = {d: r for d, r in runs.items() if r}
     if not runs:
         return "(not generated yet: run experiments/selection_study.py)"
     ds = list(runs)
-    rows = ["| selection (validation, K = 20) | " + " | ".join(f"{d} ADE / FDE" for d in ds) + " |",
+    rows = ["| selection (validation, K = 20) | " + " | ".join(
+        f"{d.replace('_long', ' (long schedule)')} ADE / FDE" for d in ds) + " |",
             "|---|" + "---:|" * len(ds)]
     for ov, name in SELECTION:
         cells = []
