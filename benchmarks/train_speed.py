@@ -42,7 +42,7 @@ print("RESULT " + json.dumps(res))
 
 def run(repo: str, checkpoint: str, data_root: str, steps: int) -> dict:
     out = subprocess.run([sys.executable, "-c", WORKER, str(Path(repo).resolve()),
-                          str(Path(checkpoint).resolve()), data_root, str(steps)],
+                          str(Path(checkpoint).resolve()), str(Path(data_root).resolve()), str(steps)],
                          capture_output=True, text=True, cwd=repo)
     line = [x for x in out.stdout.splitlines() if x.startswith("RESULT ")]
     if out.returncode or not line:

@@ -11,7 +11,7 @@ One JSON line per run goes to stdout and to --out.
       --out results/selection/sdd.jsonl
   # a subset of VARIANTS (by index) under other evaluation keys, no oracle:
   python experiments/selection_study.py --checkpoint checkpoints/zara1 --data-root ../shared/data \\
-      --variants 0 8 --eval-seeds 1 2 3 --out results/selection/zara1_seeds.jsonl
+      --variants 10 0 --eval-seeds 1 2 3 --out results/selection/zara1_seeds.jsonl
 """
 import argparse
 import json
@@ -31,6 +31,8 @@ VARIANTS = [
     {"intent.selection": "facility", "intent.temperature": 0.5},
     {"intent.selection": "facility", "intent.temperature": 2.0},
     {"intent.selection": "facility", "intent.temperature": 4.0},
+    {"intent.selection": "kmeans", "intent.selection_restarts": 1, "intent.temperature": 1.0},  # the
+    # paper's chain spelled out, for checkpoints whose own settings (variant 0) are another selection
 ]
 
 

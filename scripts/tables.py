@@ -309,7 +309,7 @@ def train_speed_table():
             "|---|---:|---:|---:|---:|---:|"]
     for k in ("ae", "addr_warm", "addr", "gan"):
         if k in med["old"] and k in med["new"]:
-            rows.append(f"| {k} (batch {bs.get(k)}) | {med['old'][k]:.0f} | {med['new'][k]:.0f} | "
+            rows.append(f"| {k} (batch {bs.get(k)} now, 256 before) | {med['old'][k]:.0f} | {med['new'][k]:.0f} | "
                         f"{r['speedup'][k]:.2f}x | {issue[k]} | {3 * med['old'][k]:.0f} |")
     if "frozen_features" in med["new"]:
         rows.append(f"| queries + candidates of the frozen encoders, once per stage | - | "
