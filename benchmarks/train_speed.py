@@ -20,22 +20,17 @@ import sys
 from pathlib import Path
 
 WORKER = r'''
-import dataclasses, json, sys
+import json, sys
 sys.path.insert(0, sys.argv[1])
-from dpiu_jax import config as C, evaluation
-from dpiu_jax.bench import bench_train
+from dpiu_jax import bench, evaluation
 from dpiu_jax.data import load_split
-from dpiu_jax.train import loop, stages
+from dpiu_jax.train import loop
 cfg, params, _, _ = evaluation.load_checkpoint(sys.argv[2])
-if hasattr(stages, "Frozen"):                       # the new trainer: the dataset config's settings
-    import configs
-    ds = configs.load(cfg.data.dataset)
-    cfg = C.replace(cfg, **{"model.fused_encoders": ds.model.fused_encoders,
-                            "model.nbr_fraction": ds.model.nbr_fraction},
-                    train=dataclasses.replace(ds.train))
+if hasattr(bench, "training_config"):               # newer code: the dataset config's settings
+    cfg = bench.training_config(cfg, cfg.data.dataset)
 train = load_split(cfg.data.dataset, "train", sys.argv[3], cfg.data)
 banks, _ = loop.build_banks(cfg, params["ae"], loop.concatenate([train, train.reversed()]))
-res, _ = bench_train(cfg, params, banks, train, int(sys.argv[4]))
+res, _ = bench.bench_train(cfg, params, banks, train, int(sys.argv[4]))
 print("RESULT " + json.dumps(res))
 '''
 

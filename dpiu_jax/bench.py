@@ -255,6 +255,16 @@ def bench_stages(cfg, params, banks, samples, k, calls, key):
     return out, comp
 
 
+def training_config(cfg, dataset: str):
+    """A checkpoint's config with the training settings a new training of `dataset` uses (the
+    dataset config's encoder flags and `train` section): the networks stay the checkpoint's."""
+    from dpiu_jax import config as config_lib
+    from dpiu_jax.cli import load_config
+    ds = load_config(dataset)
+    return config_lib.replace(cfg, **{"model.fused_encoders": ds.model.fused_encoders,
+                                      "model.nbr_fraction": ds.model.nbr_fraction}, train=ds.train)
+
+
 def bench_train(cfg, params, banks, train_samples, steps):
     """Samples/s of each stage's jitted step on real training batches, fresh states, called
     as `train.loop.Trainer` calls it: the addresser and cGAN steps get their batch's
@@ -448,17 +458,8 @@ def main(argv=None):
     log(f"test split: {ts['seconds']:.3f} s, {ts['agents_per_second']:.1f} agents/s")
     st, st_comp = bench_stages(cfg, params, banks, samples, k, stage_calls, key)
     log("stages (ms/batch): " + ", ".join(f"{n} {v['ms_per_batch']:.2f}" for n, v in st.items()))
-    # training steps as a new training runs them: the dataset config's encoder settings and
-    # batch sizes, the checkpoint's networks
-    import dataclasses
-
-    from dpiu_jax import config as config_lib
-    from dpiu_jax.cli import load_config
-    ds_cfg = load_config(args.dataset)
-    train_cfg = config_lib.replace(cfg, **{"model.fused_encoders": ds_cfg.model.fused_encoders,
-                                           "model.nbr_fraction": ds_cfg.model.nbr_fraction},
-                                   train=dataclasses.replace(ds_cfg.train))
-    tr, tr_comp = bench_train(train_cfg, params, banks, train_samples, train_steps)
+    tr, tr_comp = bench_train(training_config(cfg, args.dataset), params, banks, train_samples,
+                              train_steps)
     log("train samples/s: " + ", ".join(f"{n} {v['samples_per_second']:.0f}" for n, v in tr.items()))
     pk = bench_peak_flops(1024 if quick else 4096, 3 if quick else 5)
     log(f"peak matmul: {pk['peak_flops'] / 1e9:.1f} GFLOP/s")

@@ -30,7 +30,9 @@ from dpiu_jax.train import checkpoint  # noqa: E402
 
 
 def int8_rows(x):
-    """[n, D] -> int8 [n, D] and float16 scales [n] (x ~ q * scale)."""
+    """[n, D] -> int8 [n, D] and float16 scales [n] (x ~ q * scale). The host-side NumPy form of
+    `checkpoint.int8_rows`, which made results/compact/; the two differ at a handful of exact .5
+    ties (XLA's division), so the measurement keeps its own."""
     x = np.asarray(x, np.float32)
     s = (np.abs(x).max(1) / 127).astype(np.float16)
     s = np.where(s == 0, np.float16(1), s)

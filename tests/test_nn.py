@@ -111,10 +111,6 @@ def test_fused_social_encoder_matches_the_linen_module():
         g_fused = jax.grad(lambda p: (fused.apply(p, past, nbr, mask) ** 2).sum())(p)
         for a, b in zip(jax.tree.leaves(g_lit), jax.tree.leaves(g_fused)):
             np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5)
-    x = jnp.asarray(rng.normal(size=(3, 2, 7, 2)), jnp.float32)
-    p = STEncoder(8, 4).init(jax.random.key(0), x)
-    np.testing.assert_allclose(STEncoder(8, 4, fused=True).apply(p, x), STEncoder(8, 4).apply(p, x),
-                               rtol=1e-6, atol=1e-6)
 
 
 def test_packed_neighbours_give_the_dense_social_features():

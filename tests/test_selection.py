@@ -58,17 +58,20 @@ def test_restarts_keep_the_run_of_lowest_objective(method):
     np.testing.assert_allclose(np.asarray(best_c), np.asarray(runs[int(np.argmin(objs))]), atol=1e-6)
 
 
-def test_paper_selection_is_untouched_and_variants_run_in_the_chain():
-    """The default (k-means, one seed, temperature 1) gives the chain's old output exactly;
-    the variants give K valid intentions and probabilities."""
+def test_temperature_is_a_rescaling_of_the_scale_weights_and_variants_run_in_the_chain():
+    """With omega applied in the merge only, scores / T give exactly the chain of omega / T
+    (halving is exact in floating point); the selection variants give K finite intentions with
+    probabilities summing to 1."""
     rng = np.random.default_rng(3)
     coarse = tuple(jnp.asarray(rng.normal(0, 3, (4, n, 2)), jnp.float32) for n in (30, 36, 42))
     scores = tuple(jnp.asarray(rng.uniform(-1, 1, (4, n)), jnp.float32) for n in (30, 36, 42))
-    cfg = IntentConfig(num_retrieved=(30, 36, 42), num_intentions=8, num_clusters=(3, 4, 5))
+    cfg = IntentConfig(num_retrieved=(30, 36, 42), num_intentions=8, num_clusters=(3, 4, 5),
+                       omega=(8.0, 7.0, 6.0), omega_in_prior=False)
     key = jax.random.key(0)
-    a = intent.predict_intentions(coarse, scores, key, cfg, 8)
-    b = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, temperature=1.0), 8)
+    a = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, temperature=2.0), 8)
+    b = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, omega=(4.0, 3.5, 3.0)), 8)
     np.testing.assert_array_equal(np.asarray(a[0]), np.asarray(b[0]))
+    np.testing.assert_array_equal(np.asarray(a[1]), np.asarray(b[1]))
     for ov in ({"selection": "kmedians"}, {"selection": "facility"},
                {"selection_restarts": 4}, {"temperature": 0.5}):
         ints, probs = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, **ov), 8)

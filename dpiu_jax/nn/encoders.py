@@ -24,17 +24,14 @@ class MLP(nn.Module):
 class STEncoder(nn.Module):
     """Spatio-temporal encoder E_1 (eq. 2): Conv1d(2->C, k=3) -> ReLU -> GRU(C->F).
 
-    Any window length T >= 1. [..., T, 2] -> [..., F] (last GRU state).
-    `fused`: after initialisation, run `st_encode` on the same parameters.
+    Any window length T >= 1. [..., T, 2] -> [..., F] (last GRU state). `st_encode` is the same
+    computation as a pure function of its parameters.
     """
     feat_dim: int
     conv_channels: int = 16
-    fused: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        if self.fused and not self.is_initializing():
-            return st_encode(self.variables["params"], x, self.conv_channels)
         lead, t = x.shape[:-2], x.shape[-2]
         h = x.reshape((-1, t, x.shape[-1]))
         h = nn.relu(nn.Conv(self.conv_channels, kernel_size=(3,), padding="SAME")(h))
@@ -98,8 +95,8 @@ class SocialEncoder(nn.Module):
 
 
 # ----------------------------------------------------------- fused forward (same parameters)
-# Pure functions over the parameter trees of `STEncoder` / `SocialEncoder`, used when their
-# `fused` flag is set (ModelConfig.fused_encoders). Same equations, cheaper evaluation: every
+# Pure functions over the parameter trees of `STEncoder` / `SocialEncoder`; the social encoder
+# uses them when its `fused` flag is set (ModelConfig.fused_encoders). Same equations, cheaper evaluation: every
 # first Dense layer of a concatenation [v_i; v_j; emb] is split
 # by rows (W [v_i; v_j] = W_i v_i + W_j v_j, computed per node instead of per pair), and the
 # last message round is evaluated only for the target node, the only output used.
@@ -145,14 +142,15 @@ def st_encode(p, x: jax.Array, conv_channels: int) -> jax.Array:
     return out.reshape(lead + (f,))
 
 
-def _mlp(p, x):
-    """`MLP` on its parameters {Dense_0 .. Dense_n}."""
+def mlp_tail(p, h, first: int = 1):
+    """Layers Dense_first .. Dense_n of an `MLP` on its parameters p, from h (first = 1: h is
+    the activated first hidden layer; first = 0: the whole MLP on its input)."""
     n = len(p)
-    for i in range(n):
-        x = x @ p[f"Dense_{i}"]["kernel"] + p[f"Dense_{i}"]["bias"]
+    for i in range(first, n):
+        h = h @ p[f"Dense_{i}"]["kernel"] + p[f"Dense_{i}"]["bias"]
         if i < n - 1:
-            x = jax.nn.relu(x)
-    return x
+            h = jax.nn.relu(h)
+    return h
 
 
 def _pair_mlp(p, vi, vj, extra=None):
@@ -165,8 +163,7 @@ def _pair_mlp(p, vi, vj, extra=None):
     h = (vi @ k0[:f])[:, :, None] + (vj @ k0[f:2 * f])[:, None] + p["Dense_0"]["bias"]
     if extra is not None:
         h = h + extra
-    rest = {f"Dense_{i - 1}": p[f"Dense_{i}"] for i in range(1, len(p))}
-    return _mlp(rest, jax.nn.relu(h))
+    return mlp_tail(p, jax.nn.relu(h))
 
 
 def _node_features(p, past, nbr, nbr_mask, conv_channels: int, nbr_rows: int) -> jax.Array:
@@ -216,8 +213,8 @@ def social_encode(p, past, nbr, nbr_mask, conv_channels: int, rounds: int,
     e = _pair_mlp(p["edge_init"], rows, v, emb[:, :rows.shape[1]])
     m = m_ij[:, :rows.shape[1]]
     for k in range(rounds):
-        v = _mlp(p[f"node_{k}"], gather(e, m))
+        v = mlp_tail(p[f"node_{k}"], gather(e, m), first=0)
         rows = v if k < rounds - 1 else v[:, :1]
         e = _pair_mlp(p[f"edge_{k}"], rows, v)
         m = m_ij[:, :rows.shape[1]]
-    return _mlp(p["node_out"], gather(e, m))[:, 0]
+    return mlp_tail(p["node_out"], gather(e, m), first=0)[:, 0]

@@ -8,7 +8,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from dpiu_jax.nn.encoders import MLP, SocialEncoder, STEncoder, gru_last
+from dpiu_jax.nn.encoders import MLP, SocialEncoder, STEncoder, gru_last, mlp_tail
 
 
 class IntentionNet(nn.Module):
@@ -28,18 +28,18 @@ class IntentionNet(nn.Module):
     mlp_hidden: Sequence[int] = (128, 128)
     social_rounds: int = 1
     two_stage: bool = True
-    fused: bool = False           # encoders: `STEncoder.fused` / `SocialEncoder.fused`
+    fused: bool = False           # `SocialEncoder.fused`
     nbr_fraction: float = 0.0     # `SocialEncoder.nbr_fraction`
 
     def setup(self):
         f, c, h, t = self.feat_dim, self.conv_channels, tuple(self.mlp_hidden), self.window
-        self.past_encoder = STEncoder(f, c, self.fused)
+        self.past_encoder = STEncoder(f, c)
         self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.fused, self.nbr_fraction)
-        self.future_encoder = STEncoder(f, c, self.fused)
+        self.future_encoder = STEncoder(f, c)
         self.dest_1 = MLP(h, 2)
         self.recon_1 = MLP(h, 2 * t)
         if self.two_stage:
-            self.residual_encoder = STEncoder(f, c, self.fused)
+            self.residual_encoder = STEncoder(f, c)
             self.dest_2 = MLP(h, 2)
             self.recon_2 = MLP(h, 2 * t)
 
@@ -71,20 +71,6 @@ class IntentionNet(nn.Module):
 
 
 # --------------------------------------------------------------------- fused inference decode
-
-
-def _dense(p, x):
-    return x @ p["kernel"] + p["bias"]
-
-
-def _mlp_tail(p, h):
-    """Layers Dense_1 .. Dense_n of an `MLP` on the activated first hidden layer h."""
-    n = len(p)
-    for i in range(1, n):
-        h = _dense(p[f"Dense_{i}"], h)
-        if i < n - 1:
-            h = jax.nn.relu(h)
-    return h
 
 
 def decode_dest(net: IntentionNet, variables, key: jax.Array, bank_values: jax.Array,
@@ -149,10 +135,10 @@ def _decode_dest_rows(net, p, key, vp, past):
         w2 = d2["Dense_0"]["kernel"]                                         # [3F, H]
     a1 = key @ w1[:2 * f] + b1                                               # [B, 2H]
     h1 = jax.nn.relu(a1[:, None] + vp[..., :2 * hd])                         # [B, L, 2H]
-    dest = _mlp_tail(d1, h1[..., :hd])
+    dest = mlp_tail(d1, h1[..., :hd])
     if not net.two_stage:
         return dest
-    recon = _mlp_tail(r1, h1[..., hd:]).reshape(b, l, t, 2)
+    recon = mlp_tail(r1, h1[..., hd:]).reshape(b, l, t, 2)
 
     # Stage 2: residual encoder over past - recon, then dest_2([d; f_soc; value]).
     re = p["residual_encoder"]
@@ -163,4 +149,4 @@ def _decode_dest_rows(net, p, key, vp, past):
     d = gru_last(re["GRUCell_0"], x).reshape(b, l, f)
     a2 = key[:, f:] @ w2[f:2 * f] + d2["Dense_0"]["bias"]                    # [B, H]
     h2 = jax.nn.relu(d @ w2[:f] + a2[:, None] + vp[..., 2 * hd:])
-    return dest + _mlp_tail(d2, h2)
+    return dest + mlp_tail(d2, h2)

@@ -136,7 +136,7 @@ def cast_banks(banks, dtype):
     return jax.tree.map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, banks)
 
 
-def _int8_rows(x):
+def int8_rows(x):
     """[n, D] float -> (int8 [n, D], float16 scale [n]) with x ~ q * scale (per-row max-abs)."""
     s = (jnp.max(jnp.abs(x), axis=1) / 127).astype(jnp.float16)
     s = jnp.where(s == 0, jnp.float16(1), s)
@@ -153,8 +153,8 @@ def encode_banks(banks, store_dtype: str):
         return cast_banks(banks, jnp.dtype(store_dtype))
     out = []
     for b in banks:
-        kq, ks = _int8_rows(jnp.asarray(b.keys, jnp.float32))
-        vq, vs = _int8_rows(jnp.asarray(b.values, jnp.float32))
+        kq, ks = int8_rows(jnp.asarray(b.keys, jnp.float32))
+        vq, vs = int8_rows(jnp.asarray(b.values, jnp.float32))
         out.append({"keys": kq, "key_scale": ks, "values": vq, "value_scale": vs,
                     "starts": jnp.asarray(b.starts, jnp.float16),
                     "dests": jnp.asarray(b.dests, jnp.float16), "valid": b.valid})
@@ -228,4 +228,4 @@ def read_model_meta(path: str | Path) -> dict:
 
 
 __all__ = ["CheckpointError", "Manager", "versions", "checksums", "verify", "save_model", "load_model", "read_model_meta",
-           "model_dir", "cast_banks", "encode_banks", "decode_banks"]
+           "model_dir", "cast_banks", "int8_rows", "encode_banks", "decode_banks"]
