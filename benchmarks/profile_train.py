@@ -3,9 +3,10 @@
     python benchmarks/profile_train.py --json results/profile/train_pieces.json
 
 Random inputs of SDD's shapes (batch 256, 8 neighbours, 12 % of them valid, feature width 32):
-the social encoder of each window as the Linen module, fused, and fused with packed neighbours;
-its trajectory GRU alone over all nine nodes; the message part alone (the node encoder
-replaced by a constant). Each is `jax.grad` of the summed squared output, jitted, median of 20
+the social encoder of each window as the Linen module, fused, fused with packed neighbours, and
+fused with packed neighbours and packed pairs (SDD's settings); its trajectory GRU alone over
+all nine nodes; the message part alone (the node encoder replaced by a constant); the whole
+autoencoder loss of the window with SDD's settings, and the same without the social encoder. Each is `jax.grad` of the summed squared output, jitted, median of 20
 calls after one warm-up. Run it with nothing else on the machine.
 """
 from __future__ import annotations
@@ -42,6 +43,7 @@ def main(argv=None):
     import jax.numpy as jnp
 
     from dpiu_jax.nn import encoders as E
+    from dpiu_jax.nn.intention import IntentionNet
 
     key = jax.random.key(0)
     out = {}
@@ -53,7 +55,9 @@ def main(argv=None):
         row = {}
         for name, mod in (("linen", E.SocialEncoder(F, C, 1)),
                           ("fused", E.SocialEncoder(F, C, 1, fused=True)),
-                          ("fused_packed_0.25", E.SocialEncoder(F, C, 1, fused=True, nbr_fraction=0.25))):
+                          ("fused_packed_0.25", E.SocialEncoder(F, C, 1, fused=True, nbr_fraction=0.25)),
+                          ("fused_packed_0.25_pairs_0.125",
+                           E.SocialEncoder(F, C, 1, fused=True, nbr_fraction=0.25, pair_fraction=0.125))):
             g = jax.jit(jax.grad(lambda p, m=mod: (m.apply(p, past, nbr, mask) ** 2).sum()))
             row[f"social_{name}_ms"] = _time(g, p)
         gru = nn.RNN(nn.GRUCell(F), return_carry=True)
@@ -67,6 +71,23 @@ def main(argv=None):
             row["social_fused_messages_only_ms"] = _time(g, p)
         finally:
             E.st_encode = orig
+        # the whole autoencoder loss of this window (SDD's encoder settings), then without its
+        # social encoder (replaced by zeros): what the rest of the network costs
+        net = IntentionNet(window=t, feat_dim=F, conv_channels=C, fused=True, nbr_fraction=0.25,
+                           pair_fraction=0.125)
+        fut = jax.random.normal(jax.random.key(3), (B, 2, 2))
+        pn = net.init(key, past, nbr, mask, fut)
+
+        def ae_loss(pn):
+            dest, recon, _, _ = net.apply(pn, past, nbr, mask, fut)
+            return (dest ** 2).sum() + (recon ** 2).sum()
+        row["autoencoder_loss_ms"] = _time(jax.jit(jax.grad(ae_loss)), pn)
+        orig = E.social_encode
+        E.social_encode = lambda pp, past, *a: jnp.zeros((past.shape[0], F))
+        try:
+            row["autoencoder_loss_without_social_ms"] = _time(jax.jit(jax.grad(ae_loss)), pn)
+        finally:
+            E.social_encode = orig
         out[f"window_{t}"] = row
         print(t, {k: round(v, 1) for k, v in row.items()}, flush=True)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -262,7 +262,9 @@ def training_config(cfg, dataset: str):
     from dpiu_jax.cli import load_config
     ds = load_config(dataset)
     return config_lib.replace(cfg, **{"model.fused_encoders": ds.model.fused_encoders,
-                                      "model.nbr_fraction": ds.model.nbr_fraction}, train=ds.train)
+                                      "model.nbr_fraction": ds.model.nbr_fraction,
+                                      "model.pair_fraction": ds.model.pair_fraction},
+                          train=ds.train)
 
 
 def bench_train(cfg, params, banks, train_samples, steps):

@@ -83,6 +83,9 @@ class ModelConfig:
       nbr_fraction: with fused_encoders, the social encoder runs its trajectory encoder on at
         most ceil(nbr_fraction x B x N) valid neighbours of a batch, packed (a batch with more
         takes the dense path; the same outputs either way); 0 = on every neighbour slot.
+      pair_fraction: with fused_encoders, the social encoder's all-pairs edge MLP runs on at
+        most ceil(pair_fraction x B x (N+1)^2) valid (target or neighbour) pairs, packed, with
+        the same dense fallback; 0 = on every pair.
     """
     windows: tuple[int, ...] = (8, 6, 4)
     feat_dim: int = 32
@@ -97,6 +100,7 @@ class ModelConfig:
     two_stage: bool = True
     fused_encoders: bool = False
     nbr_fraction: float = 0.0
+    pair_fraction: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

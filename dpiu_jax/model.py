@@ -51,7 +51,8 @@ def modules(cfg: Config) -> Modules:
     ae = tuple(IntentionNet(window=w, feat_dim=m.feat_dim, conv_channels=m.conv_channels,
                             mlp_hidden=m.mlp_hidden, social_rounds=m.social_rounds,
                             two_stage=m.two_stage, fused=m.fused_encoders,
-                            nbr_fraction=m.nbr_fraction) for w in m.windows)
+                            nbr_fraction=m.nbr_fraction, pair_fraction=m.pair_fraction)
+               for w in m.windows)
     addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden) for _ in m.windows)
     return Modules(ae, addr, Generator(cfg.data.t_pred, m.gen_hidden, m.dest_embed),
                    Discriminator(m.disc_hidden))

@@ -114,9 +114,10 @@ def test_fused_social_encoder_matches_the_linen_module():
 
 
 def test_packed_neighbours_give_the_dense_social_features():
-    """`nbr_fraction` packs the valid neighbours before their trajectory encoder; the output
-    equals the dense fused and the literal module, both when they fit (packed path) and when a
-    batch has more valid neighbours than packed rows (dense fallback), gradients included."""
+    """`nbr_fraction` packs the valid neighbours before their trajectory encoder and
+    `pair_fraction` the valid pairs before the edge MLP; the output equals the dense fused and
+    the literal module, both when they fit (packed paths) and when a batch has more valid
+    neighbours or pairs than packed rows (dense fallbacks), gradients included."""
     rng = np.random.default_rng(5)
     past = jnp.asarray(rng.normal(size=(6, 8, 2)), jnp.float32)
     nbr = jnp.asarray(rng.normal(size=(6, 5, 8, 2)), jnp.float32)
@@ -125,10 +126,29 @@ def test_packed_neighbours_give_the_dense_social_features():
     p = lit.init(jax.random.key(0), past, nbr, few)
     for mask in (few, jnp.ones((6, 5), bool)):                         # packed, then fallback
         ref = lit.apply(p, past, nbr, mask)
-        for frac in (0.0, 0.4):
-            enc = SocialEncoder(8, 4, 1, fused=True, nbr_fraction=frac)
+        for frac, pairs in ((0.0, 0.0), (0.4, 0.0), (0.4, 0.25), (0.0, 0.25)):
+            enc = SocialEncoder(8, 4, 1, fused=True, nbr_fraction=frac, pair_fraction=pairs)
             np.testing.assert_allclose(enc.apply(p, past, nbr, mask), ref, rtol=1e-5, atol=1e-6)
             g = jax.grad(lambda p: (enc.apply(p, past, nbr, mask) ** 2).sum())(p)
             g_ref = jax.grad(lambda p: (lit.apply(p, past, nbr, mask) ** 2).sum())(p)
             for a, b in zip(jax.tree.leaves(g_ref), jax.tree.leaves(g)):
                 np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5)
+
+
+
+def test_discriminator_continuations_match_whole_sequences():
+    """`score_continuations` runs the discriminator's GRU over a shared past once and then over
+    each continuation; the logits equal the module's on each whole [X; Y_c], gradients too."""
+    from dpiu_jax.nn import Discriminator
+    from dpiu_jax.nn.gan import score_continuations
+    rng = np.random.default_rng(8)
+    past = jnp.asarray(rng.normal(size=(5, 8, 2)), jnp.float32)
+    futs = jnp.asarray(rng.normal(size=(2, 5, 12, 2)), jnp.float32)
+    d = Discriminator(24)
+    p = d.init(jax.random.key(2), jnp.concatenate([past, futs[0]], 1))
+    whole = lambda p: jnp.stack([d.apply(p, jnp.concatenate([past, f], 1)) for f in futs])
+    split = lambda p: score_continuations(p["params"], past, futs)
+    np.testing.assert_allclose(split(p), whole(p), rtol=1e-5, atol=1e-6)
+    loss = lambda fn: lambda p: (jnp.sin(fn(p)) ** 2).sum()
+    for a, b in zip(jax.tree.leaves(jax.grad(loss(whole))(p)), jax.tree.leaves(jax.grad(loss(split))(p))):
+        np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5)

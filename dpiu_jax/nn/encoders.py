@@ -59,13 +59,15 @@ class SocialEncoder(nn.Module):
     rounds: int = 1
     fused: bool = False
     nbr_fraction: float = 0.0    # fused only: ModelConfig.nbr_fraction
+    pair_fraction: float = 0.0   # fused only: ModelConfig.pair_fraction
 
     @nn.compact
     def __call__(self, past: jax.Array, nbr: jax.Array, nbr_mask: jax.Array) -> jax.Array:
         if self.fused and not self.is_initializing():
             rows = math.ceil(self.nbr_fraction * nbr.shape[0] * nbr.shape[1])
+            pairs = math.ceil(self.pair_fraction * nbr.shape[0] * (nbr.shape[1] + 1) ** 2)
             return social_encode(self.variables["params"], past, nbr, nbr_mask,
-                                 self.conv_channels, self.rounds, rows)
+                                 self.conv_channels, self.rounds, rows, pairs)
         f = self.feat_dim
         nodes = jnp.concatenate([past[:, None], nbr], axis=1)               # [B, N+1, T, 2]
         mask = jnp.concatenate([jnp.ones_like(nbr_mask[:, :1]), nbr_mask], 1).astype(past.dtype)
@@ -153,17 +155,47 @@ def mlp_tail(p, h, first: int = 1):
     return h
 
 
-def _pair_mlp(p, vi, vj, extra=None):
-    """MLP p on the pair features [v_i; v_j (; extra_ij)] without building them.
+def _mean_messages(p, vi, vj, mask, extra=None, rows: int = 0):
+    """Mean over valid senders j of the edge MLP p on the pair features [v_i; v_j (; extra_ij)],
+    without building the pair features (the first layer is split by rows).
 
-    vi: [B, I, F] senders' rows i; vj: [B, J, F]; extra: [B, I, J, H0] the first-layer
-    contribution of any further inputs. Returns [B, I, J, out]."""
+    vi: [B, I, F] receivers' rows i; vj: [B, J, F]; mask: [B, I, J] 1 for valid pairs;
+    extra: None or (x [B, I, J, E], w [E, H0]), further inputs whose first-layer contribution is
+    x @ w. Returns [B, I, out] (zeros for a row without a valid pair). With 0 < rows < B * I * J
+    the MLP runs only on the valid pairs, packed into `rows` rows and summed per receiver by
+    `segment_sum` (a batch with more valid pairs takes the dense path, `lax.cond`)."""
     f = vi.shape[-1]
     k0 = p["Dense_0"]["kernel"]
-    h = (vi @ k0[:f])[:, :, None] + (vj @ k0[f:2 * f])[:, None] + p["Dense_0"]["bias"]
-    if extra is not None:
-        h = h + extra
-    return mlp_tail(p, jax.nn.relu(h))
+    ai = vi @ k0[:f] + p["Dense_0"]["bias"]                                 # [B, I, H0]
+    aj = vj @ k0[f:2 * f]                                                   # [B, J, H0]
+    b, i, j = ai.shape[0], ai.shape[1], aj.shape[1]
+    denom = jnp.maximum(mask.sum(2), 1.0)[..., None]                        # [B, I, 1]
+
+    def dense(_):
+        h = ai[:, :, None] + aj[:, None]
+        if extra is not None:
+            h = h + extra[0] @ extra[1]
+        e = mlp_tail(p, jax.nn.relu(h))                                     # [B, I, J, out]
+        return (e * mask[..., None]).sum(2) / denom
+
+    if not 0 < rows < b * i * j:
+        return dense(None)
+    flat = mask.reshape(-1) > 0
+    count = jnp.sum(flat)
+
+    def packed(_):
+        idx = jnp.nonzero(flat, size=rows, fill_value=0)[0]                 # [rows]
+        bb, ii, jj = idx // (i * j), (idx // j) % i, idx % j
+        h = ai[bb, ii] + aj[bb, jj]
+        if extra is not None:
+            h = h + extra[0].reshape(b * i * j, -1)[idx] @ extra[1]
+        e = mlp_tail(p, jax.nn.relu(h))                                     # [rows, out]
+        e = jnp.where((jnp.arange(rows) < count)[:, None], e, 0.0)
+        total = jax.ops.segment_sum(e, bb * i + ii, num_segments=b * i,
+                                    indices_are_sorted=True)
+        return total.reshape(b, i, -1) / denom
+
+    return jax.lax.cond(count <= rows, packed, dense, None)
 
 
 def _node_features(p, past, nbr, nbr_mask, conv_channels: int, nbr_rows: int) -> jax.Array:
@@ -192,9 +224,11 @@ def _node_features(p, past, nbr, nbr_mask, conv_channels: int, nbr_rows: int) ->
 
 
 def social_encode(p, past, nbr, nbr_mask, conv_channels: int, rounds: int,
-                  nbr_rows: int = 0) -> jax.Array:
+                  nbr_rows: int = 0, pair_rows: int = 0) -> jax.Array:
     """`SocialEncoder` on its parameters p: past [B, T, 2], nbr [B, N, T, 2], nbr_mask [B, N]
-    -> [B, F] (eq. 3-6). `nbr_rows`: see `_node_features` (0: every neighbour slot)."""
+    -> [B, F] (eq. 3-6). `nbr_rows`: see `_node_features` (0: every neighbour slot);
+    `pair_rows`: the all-pairs edge layers run on at most that many valid (i, j) pairs, packed
+    (`_mean_messages`; 0: on all B (N+1)^2 pairs)."""
     nodes = jnp.concatenate([past[:, None], nbr], axis=1)                   # [B, N+1, T, 2]
     mask = jnp.concatenate([jnp.ones_like(nbr_mask[:, :1]), nbr_mask], 1).astype(past.dtype)
     v = _node_features(p["node_encoder"], past, nbr, nbr_mask, conv_channels, nbr_rows)
@@ -203,18 +237,19 @@ def social_encode(p, past, nbr, nbr_mask, conv_channels: int, rounds: int,
     rel = pos[:, None, :, :] - pos[:, :, None, :]                           # [B, i, j, 2]
     se = p["spatial_embedding"]
     k_emb = p["edge_init"]["Dense_0"]["kernel"][2 * f:]                     # [F, H0]
-    emb = (rel @ se["kernel"] + se["bias"]) @ k_emb                         # [B, i, j, H0]
+    # Dense(rel) then its rows of the first edge layer: one affine map 2 -> H0
+    emb = (jnp.concatenate([rel, jnp.ones_like(rel[..., :1])], -1),
+           jnp.concatenate([se["kernel"], se["bias"][None]]) @ k_emb)       # [B, i, j, 3], [3, H0]
     m_ij = mask[:, :, None] * mask[:, None, :]
 
-    def gather(e, m):                                                       # mean over senders j
-        return (e * m[..., None]).sum(2) / jnp.maximum(m.sum(2), 1.0)[..., None]
-
     rows = v if rounds > 0 else v[:, :1]        # the last edge layer: only the target's row
-    e = _pair_mlp(p["edge_init"], rows, v, emb[:, :rows.shape[1]])
-    m = m_ij[:, :rows.shape[1]]
+    r = rows.shape[1]
+    msg = _mean_messages(p["edge_init"], rows, v, m_ij[:, :r], (emb[0][:, :r], emb[1]), pair_rows)
     for k in range(rounds):
-        v = mlp_tail(p[f"node_{k}"], gather(e, m), first=0)
+        v = mlp_tail(p[f"node_{k}"], msg, first=0)
         rows = v if k < rounds - 1 else v[:, :1]
-        e = _pair_mlp(p[f"edge_{k}"], rows, v)
-        m = m_ij[:, :rows.shape[1]]
-    return mlp_tail(p["node_out"], gather(e, m), first=0)[:, 0]
+        r = rows.shape[1]
+        # the target-only last layer stays dense: its pairs are few, and mostly valid
+        msg = _mean_messages(p[f"edge_{k}"], rows, v, m_ij[:, :r], None,
+                             pair_rows if k < rounds - 1 else 0)
+    return mlp_tail(p["node_out"], msg, first=0)[:, 0]

@@ -5,7 +5,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from dpiu_jax.nn.encoders import MLP
+from dpiu_jax.nn.encoders import MLP, mlp_tail
 
 
 class Generator(nn.Module):
@@ -48,3 +48,18 @@ class Discriminator(nn.Module):
         h = nn.relu(nn.Dense(32)(traj))
         carry, _ = nn.RNN(nn.GRUCell(self.hidden), return_carry=True)(h)
         return MLP((self.hidden,), 1)(carry)[..., 0]
+
+
+def score_continuations(p, past, futs):
+    """`Discriminator` logits of [X; Y_c] for C continuations Y_c of the same pasts X, on its
+    parameters p: the GRU runs over the shared past once and from its state over each
+    continuation (a GRU is sequential, so this is the same computation as over each whole
+    sequence). past [B, T_obs, 2], futs [C, B, T_pred, 2] -> [C, B]."""
+    emb = lambda x: jax.nn.relu(x @ p["Dense_0"]["kernel"] + p["Dense_0"]["bias"])
+    rnn = nn.RNN(nn.GRUCell(p["GRUCell_0"]["hr"]["kernel"].shape[0]), return_carry=True)
+    cell = {"params": {"cell": p["GRUCell_0"]}}
+    carry, _ = rnn.apply(cell, emb(past))                                   # [B, H]
+    c, b = futs.shape[:2]
+    carry, _ = rnn.apply(cell, emb(futs.reshape((c * b,) + futs.shape[2:])),
+                         initial_carry=jnp.tile(carry, (c, 1)))
+    return mlp_tail(p["MLP_0"], carry, first=0)[..., 0].reshape(c, b)

@@ -30,11 +30,13 @@ class IntentionNet(nn.Module):
     two_stage: bool = True
     fused: bool = False           # `SocialEncoder.fused`
     nbr_fraction: float = 0.0     # `SocialEncoder.nbr_fraction`
+    pair_fraction: float = 0.0    # `SocialEncoder.pair_fraction`
 
     def setup(self):
         f, c, h, t = self.feat_dim, self.conv_channels, tuple(self.mlp_hidden), self.window
         self.past_encoder = STEncoder(f, c)
-        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.fused, self.nbr_fraction)
+        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.fused, self.nbr_fraction,
+                                            self.pair_fraction)
         self.future_encoder = STEncoder(f, c)
         self.dest_1 = MLP(h, 2)
         self.recon_1 = MLP(h, 2 * t)

@@ -18,6 +18,7 @@ from dpiu_jax import memory, metrics, model
 from dpiu_jax.batch import Batch
 from dpiu_jax.config import Config
 from dpiu_jax.nn import Addresser, IntentionNet
+from dpiu_jax.nn.gan import score_continuations
 from dpiu_jax.transforms import Inputs, future_to_frame, normalize, random_rotate
 
 STAGES = ("ae", "bank", "addr_warm", "addr", "gan")
@@ -181,11 +182,10 @@ def gan_step(g_state, d_state, ae_params, batch: Batch, key, frozen: Frozen | No
     # the saved vjp, the generator's own gradient (the same values as a second forward).
     y, g_vjp = jax.vjp(fake, g_state.params)
 
-    def d_loss(dp):                                  # real and fake rows in one GRU pass
-        b = fut.shape[0]
-        logits = model.discriminate({"disc": dp}, jnp.concatenate([inputs.past, inputs.past]),
-                                    jnp.concatenate([fut, jax.lax.stop_gradient(y)]), cfg)
-        return masked_mean(jax.nn.softplus(-logits[:b]) + jax.nn.softplus(logits[b:]), mask)
+    def d_loss(dp):                                  # real and fake rows share the past's pass
+        logits = score_continuations(dp["params"], inputs.past,
+                                     jnp.stack([fut, jax.lax.stop_gradient(y)]))
+        return masked_mean(jax.nn.softplus(-logits[0]) + jax.nn.softplus(logits[1]), mask)
 
     dl, dg = jax.value_and_grad(d_loss)(d_state.params)
     d_state = d_state.apply_gradients(grads=dg)
