@@ -305,15 +305,15 @@ def train_speed_table():
     r = json.loads(p.read_text())
     med, issue = r["median_samples_per_second"], {"ae": 1158, "addr_warm": 1001, "addr": 539, "gan": 3213}
     bs = {k: v.get("batch_size") for k, v in r["runs"]["new"][0].items()}
-    rows = ["| stage (SDD) | previous code (samples/s) | this code (samples/s) | speed-up | issue 15's figure | target (3x) |",
-            "|---|---:|---:|---:|---:|---:|"]
+    rows = ["| stage (SDD) | code before issue 15 (samples/s) | this code (samples/s) | speed-up | issue 15's figure | this code / issue's figure | target (3x back to back) |",
+            "|---|---:|---:|---:|---:|---:|---:|"]
     for k in ("ae", "addr_warm", "addr", "gan"):
         if k in med["old"] and k in med["new"]:
             rows.append(f"| {k} (batch {bs.get(k)} now, 256 before) | {med['old'][k]:.0f} | {med['new'][k]:.0f} | "
-                        f"{r['speedup'][k]:.2f}x | {issue[k]} | {3 * med['old'][k]:.0f} |")
+                        f"{r['speedup'][k]:.2f}x | {issue[k]} | {med['new'][k] / issue[k]:.2f}x | {3 * med['old'][k]:.0f} |")
     if "frozen_features" in med["new"]:
         rows.append(f"| queries + candidates of the frozen encoders, once per stage | - | "
-                    f"{med['new']['frozen_features']:.0f} | | | |")
+                    f"{med['new']['frozen_features']:.0f} | | | | |")
     return "\n".join(rows)
 
 def schedule_table():
