@@ -510,12 +510,35 @@ def compact_table():
     return "\n".join(rows)
 
 
+def compact_fidelity_table():
+    """int8 banks against last-bit changes, relative metric changes on validation (and on test
+    where measured), from experiments/compact_fidelity.py -> results/compact_fidelity/."""
+    val, test = load("compact_fidelity/[!t]*.json"), load("compact_fidelity/test_*.json")
+    if not val:
+        return "(not generated yet: run experiments/compact_fidelity.py)"
+    rows = ["| dataset | split (agents) | int8 keys | int8 values | int8 keys and values | last-bit change of the values, 4 seeds (range) |",
+            "|---|---|---|---|---|---|"]
+    for d in DATASETS:
+        for r in (val.get(d), test.get(d)):
+            if r is None:
+                continue
+            ade = "ADE_at_minFDE_20" if d == "sdd" else "minADE_20"
+            v = r["variants"]
+            cell = lambda x: f"{100 * x[ade]:+.2f} % / {100 * x['minFDE_20']:+.2f} %"
+            lb = [x for n, x in v.items() if n.startswith("last_bit")]
+            rng = lambda m: f"{100 * min(x[m] for x in lb):+.2f} to {100 * max(x[m] for x in lb):+.2f} %"
+            rows.append(f"| {d} | {r['split']} ({r['agents']}) | {cell(v['int8_keys'])} | {cell(v['int8_values'])} | "
+                        f"{cell(v['int8_both'])} | {rng(ade)} / {rng('minFDE_20')} |")
+    return "\n".join(rows)
+
+
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
           "train_speed": train_speed_table, "schedule": schedule_table,
           "tune": tune_table, "headline": headline_table, "perf": perf_table,
-          "profile": profile_table, "py312": py312_table, "compact": compact_table}
+          "profile": profile_table, "py312": py312_table, "compact": compact_table,
+          "compact_fidelity": compact_fidelity_table}
 
 
 def doc_files():
