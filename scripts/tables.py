@@ -414,7 +414,8 @@ def headline_table():
         avg = lambda rs: "{:.3f} / {:.3f}".format(*(sum(headline(rs[d])[i] for d in ETH) / 5 for i in (0, 1)))
         cva = (f"{sum(cv[d]['minADE_1'] for d in ETH) / 5:.3f} / {sum(cv[d]['minFDE_1'] for d in ETH) / 5:.3f}"
                if all(d in cv for d in ETH) else "-")
-        l_avg = avg({d: long_.get(d) for d in ETH}) if all(d in long_ for d in ETH) else "-"
+        l_avg = (avg({d: long_.get(d) for d in ETH}) if all(d in long_ for d in ETH)
+                 else f"shipped mix: {avg(recs)}" if any(d in short for d in ETH) else "-")
         rows.append(f"| ETH-UCY average | m | | {avg({d: short.get(d, recs[d]) for d in ETH})} | {l_avg} "
                     f"| 0.18 / 0.32 | 0.21 / 0.35 | - | {cva} |")
     return "\n".join(rows)
@@ -532,13 +533,36 @@ def compact_fidelity_table():
     return "\n".join(rows)
 
 
+def choice_table():
+    """The shipped model of each retrained dataset, chosen on validation over several
+    evaluation keys (experiments/choose_model.py -> results/schedule/<d>_choice.json)."""
+    rows = ["| dataset (val agents) | candidate | checkpoint, inference overrides | minADE_20 | minFDE_20 | ADE@minFDE_20 | |",
+            "|---|---|---|---|---|---|---|"]
+    found = False
+    for d in DATASETS:
+        p = Path(f"results/schedule/{d}_choice.json")
+        if not p.exists():
+            continue
+        found = True
+        r = json.loads(p.read_text())
+        for name, c in r["candidates"].items():
+            cell = lambda m: f"{c['mean'][m]:.3f} ± {c['std'][m]:.3f}"
+            ov = ", ".join(f"{k}={v}" for k, v in c["overrides"].items())
+            mark = "**chosen**" if name == r["choice"] else ("shipped before" if name == r["shipped"] else "")
+            rows.append(f"| {d} ({r['agents']}) | {name} | `{c['checkpoint']}`{', ' + ov if ov else ''} | "
+                        f"{cell('minADE_20')} | {cell('minFDE_20')} | {cell('ADE_at_minFDE_20')} | {mark} |")
+    if not found:
+        return "(not generated yet: run experiments/choose_model.py)"
+    return "\n".join(rows)
+
+
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
           "train_speed": train_speed_table, "schedule": schedule_table,
           "tune": tune_table, "headline": headline_table, "perf": perf_table,
           "profile": profile_table, "py312": py312_table, "compact": compact_table,
-          "compact_fidelity": compact_fidelity_table}
+          "compact_fidelity": compact_fidelity_table, "choice": choice_table}
 
 
 def doc_files():

@@ -1,0 +1,85 @@
+"""Which model to ship, on validation only: candidates (a checkpoint, optionally with inference
+overrides) evaluated at K = 20 under several evaluation keys, mean and spread per candidate.
+
+    python experiments/choose_model.py --dataset univ --data-root ../shared/data \
+        --candidate short=checkpoints/univ --candidate long=runs/univ_long \
+        --candidate long_int8=runs/univ_long_int8 --out results/schedule/univ_choice.json
+    # overrides: --candidate "short_r8=checkpoints/sdd@intent.selection_restarts=8"
+
+The rule used for the shipped checkpoints (issue 15): the candidate with the lowest mean
+validation minFDE_20 replaces the shipped one if it is lower by more than 1 %; the test split is
+never read here.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from dpiu_jax import config as config_lib  # noqa: E402
+from dpiu_jax.data import load_split  # noqa: E402
+from dpiu_jax.evaluation import evaluate_model, load_checkpoint  # noqa: E402
+
+METRICS = ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")
+
+
+def parse_candidate(text: str):
+    """'name=path[@key=value,key=value]' -> (name, path, overrides)."""
+    name, _, rest = text.partition("=")
+    path, _, sets = rest.partition("@")
+    overrides = {}
+    for kv in filter(None, sets.split(",")):
+        k, _, v = kv.partition("=")
+        overrides[k] = ast.literal_eval(v)
+    if not name or not path:
+        raise SystemExit(f"--candidate {text!r}: expected name=path[@key=value,...]")
+    return name, path, overrides
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", required=True)
+    ap.add_argument("--data-root", default="../shared/data")
+    ap.add_argument("--candidate", action="append", required=True)
+    ap.add_argument("--seeds", default="1234,1,2,3", help="evaluation keys (1234 = the shipped eval_seed)")
+    ap.add_argument("--shipped", default="short", help="the candidate that is shipped now")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    rec = {"dataset": args.dataset, "split": "val", "seeds": seeds, "shipped": args.shipped,
+           "rule": "lowest mean minFDE_20 replaces the shipped candidate if lower by more than 1 %",
+           "candidates": {}}
+    samples = None
+    for text in args.candidate:
+        name, path, overrides = parse_candidate(text)
+        cfg, params, banks, _ = load_checkpoint(path)
+        if overrides:
+            cfg = config_lib.replace(cfg, **overrides)
+        if cfg.data.dataset != args.dataset:
+            raise SystemExit(f"{path} was trained on {cfg.data.dataset}, not {args.dataset}")
+        samples = samples or load_split(args.dataset, "val", args.data_root, cfg.data)
+        runs = [evaluate_model(cfg, params, banks, samples, [20], s)[0] for s in seeds]
+        mean = {m: statistics.mean(r[m] for r in runs) for m in METRICS}
+        std = {m: statistics.pstdev(r[m] for r in runs) for m in METRICS}
+        rec["candidates"][name] = {"checkpoint": path, "overrides": overrides, "mean": mean,
+                                   "std": std, "runs": [{m: r[m] for m in METRICS} for r in runs]}
+        print(name, {m: f"{mean[m]:.4f} ± {std[m]:.4f}" for m in METRICS}, flush=True)
+    rec["agents"] = len(samples)
+    c = rec["candidates"]
+    best = min(c, key=lambda n: c[n]["mean"]["minFDE_20"])
+    ship = c.get(args.shipped)
+    gain = 1 - c[best]["mean"]["minFDE_20"] / ship["mean"]["minFDE_20"] if ship else None
+    rec["choice"] = best if ship is None or gain > 0.01 else args.shipped
+    rec["best_gain_over_shipped"] = gain
+    print("choice:", rec["choice"], f"(best {best}, {100 * gain:.2f} % below {args.shipped})" if ship else "")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(rec, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
