@@ -6,9 +6,9 @@ overrides) evaluated at K = 20 under several evaluation keys, mean and spread pe
         --candidate long_int8=runs/univ_long_int8 --out results/schedule/univ_choice.json
     # overrides: --candidate "short_r8=checkpoints/sdd@intent.selection_restarts=8"
 
-The rule used for the shipped checkpoints (issue 15): the candidate with the lowest mean
-validation minFDE_20 replaces the shipped one if it is lower by more than 1 %; the test split is
-never read here.
+The rule used for the shipped checkpoints (issue 15): among the candidates whose model directory
+fits --max-mb (issue 13: 10 MB), the one with the lowest mean validation minFDE_20 replaces the
+shipped one if it is lower by more than 1 %; the test split is never read here.
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dpiu_jax import config as config_lib  # noqa: E402
 from dpiu_jax.data import load_split  # noqa: E402
 from dpiu_jax.evaluation import evaluate_model, load_checkpoint  # noqa: E402
+from dpiu_jax.train.checkpoint import model_dir  # noqa: E402
 
 METRICS = ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")
 
@@ -48,11 +49,13 @@ def main():
     ap.add_argument("--candidate", action="append", required=True)
     ap.add_argument("--seeds", default="1234,1,2,3", help="evaluation keys (1234 = the shipped eval_seed)")
     ap.add_argument("--shipped", default="short", help="the candidate that is shipped now")
+    ap.add_argument("--max-mb", type=float, default=10.0, help="size limit of a shipped model directory")
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     rec = {"dataset": args.dataset, "split": "val", "seeds": seeds, "shipped": args.shipped,
-           "rule": "lowest mean minFDE_20 replaces the shipped candidate if lower by more than 1 %",
+           "rule": f"among candidates of at most {args.max_mb} MB, the lowest mean minFDE_20 replaces "
+                   "the shipped candidate if lower by more than 1 %",
            "candidates": {}}
     samples = None
     for text in args.candidate:
@@ -66,12 +69,14 @@ def main():
         runs = [evaluate_model(cfg, params, banks, samples, [20], s)[0] for s in seeds]
         mean = {m: statistics.mean(r[m] for r in runs) for m in METRICS}
         std = {m: statistics.pstdev(r[m] for r in runs) for m in METRICS}
-        rec["candidates"][name] = {"checkpoint": path, "overrides": overrides, "mean": mean,
+        mb = sum(f.stat().st_size for f in model_dir(path).rglob("*") if f.is_file()) / 2 ** 20
+        rec["candidates"][name] = {"checkpoint": path, "overrides": overrides, "mb": mb, "mean": mean,
                                    "std": std, "runs": [{m: r[m] for m in METRICS} for r in runs]}
-        print(name, {m: f"{mean[m]:.4f} ± {std[m]:.4f}" for m in METRICS}, flush=True)
+        print(name, f"{mb:.1f} MB", {m: f"{mean[m]:.4f} ± {std[m]:.4f}" for m in METRICS}, flush=True)
     rec["agents"] = len(samples)
     c = rec["candidates"]
-    best = min(c, key=lambda n: c[n]["mean"]["minFDE_20"])
+    fits = [n for n in c if c[n]["mb"] <= args.max_mb] or list(c)
+    best = min(fits, key=lambda n: c[n]["mean"]["minFDE_20"])
     ship = c.get(args.shipped)
     gain = 1 - c[best]["mean"]["minFDE_20"] / ship["mean"]["minFDE_20"] if ship else None
     rec["choice"] = best if ship is None or gain > 0.01 else args.shipped

@@ -536,8 +536,8 @@ def compact_fidelity_table():
 def choice_table():
     """The shipped model of each retrained dataset, chosen on validation over several
     evaluation keys (experiments/choose_model.py -> results/schedule/<d>_choice.json)."""
-    rows = ["| dataset (val agents) | candidate | checkpoint, inference overrides | minADE_20 | minFDE_20 | ADE@minFDE_20 | |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| dataset (val agents) | candidate | checkpoint, inference overrides | MB | minADE_20 | minFDE_20 | ADE@minFDE_20 | |",
+            "|---|---|---|---:|---|---|---|---|"]
     found = False
     for d in DATASETS:
         p = Path(f"results/schedule/{d}_choice.json")
@@ -549,7 +549,8 @@ def choice_table():
             cell = lambda m: f"{c['mean'][m]:.3f} ± {c['std'][m]:.3f}"
             ov = ", ".join(f"{k}={v}" for k, v in c["overrides"].items())
             mark = "**chosen**" if name == r["choice"] else ("shipped before" if name == r["shipped"] else "")
-            rows.append(f"| {d} ({r['agents']}) | {name} | `{c['checkpoint']}`{', ' + ov if ov else ''} | "
+            mb = f"{c['mb']:.1f}" if "mb" in c else "-"
+            rows.append(f"| {d} ({r['agents']}) | {name} | `{c['checkpoint']}`{', ' + ov if ov else ''} | {mb} | "
                         f"{cell('minADE_20')} | {cell('minFDE_20')} | {cell('ADE_at_minFDE_20')} | {mark} |")
     if not found:
         return "(not generated yet: run experiments/choose_model.py)"
