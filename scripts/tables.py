@@ -268,7 +268,7 @@ SELECTION = [({}, "paper: k-means (eq. 15-16)"), ({"intent.selection_restarts": 
 def selection_table():
     """Validation minFDE_20 (and the benchmark's ADE) of each intention selection, with the
     oracle (the best of all ~540 coarse intentions), results/selection/<d>.jsonl."""
-    names = DATASETS + ["sdd_long"]                  # sdd_long: the long-schedule SDD networks
+    names = DATASETS + ["sdd_long", "univ_long"]     # <d>_long: the long-schedule networks
     runs = {d: [r for r in _jsonl(f"results/selection/{d}.jsonl") if "eval_seed" not in r] for d in names}
     runs = {d: r for d, r in runs.items() if r}
     if not runs:
