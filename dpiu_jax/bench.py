@@ -121,7 +121,7 @@ def bench_batch1(predictor, samples, k, calls, key):
     fn(*one)                                            # trace + compile + first call
     comp_s = time.perf_counter() - t0
     b1 = batch_from_samples(samples, [0])
-    compiled = p._predict.lower(p.params, p.banks, b1, key, k=k).compile()   # cached: no compile
+    compiled = p._programs[(1, k)].lower(p.params, p.banks, b1, key).compile()   # cached
     ts = _times(fn, one, calls, warmup=3)
     jit_ts = _times(compiled, (p.params, p.banks, b1, key), calls, warmup=1)
     return {"median_ms": 1e3 * _pct(ts, 50), "p90_ms": 1e3 * _pct(ts, 90),
@@ -248,7 +248,8 @@ def bench_stages(cfg, params, banks, samples, k, calls, key):
         "batch_size": bs, "derived": "coarse_intentions minus encoders"}
     ints, _ = run("intent_chain", intent_fn, coarse, scores, k_int)
     run("generator", generate_fn, params, feats[0], ints, k_gen)
-    ts = _times(evaluation._predict_fn(cfg, k), (params, banks, batch, key), calls, warmup=1)
+    ts = _times(evaluation._predict_fn(cfg, k, params, banks, batch, key), (params, banks, batch, key),
+                calls, warmup=1)
     out["pipeline"] = {"ms_per_batch": 1e3 * _pct(ts, 50), "ms_per_batch_min": 1e3 * min(ts),
                        "batch_size": bs, "calls": len(ts),
                        "note": "model.predict, the jitted function predict_split uses"}

@@ -10,9 +10,19 @@ The folder, first match wins: the `path` argument; `$DPIU_JAX_CACHE` (`0`, `off`
 took at least `MIN_COMPILE_SECONDS` to compile are written (any size), unless
 `$JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS` / `..._MIN_ENTRY_SIZE_BYTES` say otherwise.
 Importing the library never calls this: only the command lines and `Predictor.load` do.
+
+A compiled executable is only half of a warm start: JAX must still trace the Python function to
+find it in the cache (about 2 s for `model.predict`). `program` keeps the traced program too:
+the first process exports it (`jax.export`, serialized StableHLO) into `dpiu-programs/` inside
+the cache folder, later processes deserialize it instead of tracing. A program is keyed by its
+name, its static arguments, the shapes, dtypes and tree of its inputs, the JAX/jaxlib versions,
+the backend and a digest of this package's source, so an edited or upgraded package never runs
+an old program. With the cache off, `program` is plain `jax.jit`.
 """
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 from pathlib import Path
 
@@ -35,11 +45,14 @@ def enable(path: str | os.PathLike | None = None) -> str | None:
     import jax
     from jax.experimental.compilation_cache import compilation_cache as cc
 
+    global _programs
     env = os.environ.get("DPIU_JAX_CACHE", "").strip()
     if path is None and env.lower() in _OFF:
+        _programs = None
         return None
     current = jax.config.jax_compilation_cache_dir
     chosen = str(path or env or current or default_dir())
+    _programs = Path(chosen) / "dpiu-programs"
     if chosen != current:
         jax.config.update("jax_compilation_cache_dir", chosen)
         cc.reset_cache()            # a cache already opened at another folder is reopened
@@ -48,3 +61,89 @@ def enable(path: str | os.PathLike | None = None) -> str | None:
     if "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES" not in os.environ:
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)   # -1: no size limit
     return chosen
+
+
+_programs: Path | None = None      # set by `enable`
+
+
+def programs_dir() -> Path | None:
+    """Where `program` keeps traced programs: `<cache folder>/dpiu-programs`, or None before
+    `enable` (or when it switched the cache off)."""
+    return _programs
+
+
+@functools.lru_cache(maxsize=1)
+def source_digest() -> str:
+    """sha256 over the path and bytes of every .py file of the installed package."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _jaxlib_version() -> str:
+    import importlib.metadata
+    return importlib.metadata.version("jaxlib")
+
+
+def _register_types() -> None:
+    """The package's NamedTuples that cross a program boundary, for (de)serialization."""
+    from jax import export
+
+    from dpiu_jax import batch, memory, model
+    for cls in (batch.Batch, memory.Bank, model.ReadyBank, model.Prediction):
+        try:
+            export.register_namedtuple_serialization(cls, serialized_name=f"dpiu_jax.{cls.__name__}")
+        except ValueError:          # registered already
+            pass
+
+
+def signature(*args) -> str:
+    """What a trace of these arguments depends on: their tree, shapes, dtypes, weak types."""
+    import jax
+    leaves, tree = jax.tree.flatten(args)
+    avals = (jax.typeof(x) for x in leaves)
+    return f"{tree}|" + ";".join(f"{a.str_short()}{'~' if getattr(a, 'weak_type', False) else ''}"
+                                 for a in avals)
+
+
+def program(name: str, fn, *args, static: tuple = ()):
+    """`jax.jit(fn)` for arguments shaped like `args`, traced at most once per machine.
+
+    Args:
+      name: what the program is (part of its key); fn: a function of array pytrees (static
+        settings bound already, e.g. with functools.partial); args: example arguments (their
+        shapes, dtypes and trees; values unused); static: the settings bound into `fn`
+        (hashed into the key by repr: frozen configs, ints).
+    Returns:
+      a jitted callable taking arguments of those shapes. With `programs_dir()` set it runs the
+      program exported by an earlier process when one exists, else it exports (traces) `fn`
+      now and writes the program for the next process (atomically; a damaged or unreadable
+      file is exported again). Either way the compiled code is the same XLA program as
+      `jax.jit(fn)`'s: the same results, bit for bit (tests/test_predictor.py).
+    """
+    import jax
+    folder = programs_dir()
+    if folder is None:
+        return jax.jit(fn)
+    from jax import export
+    _register_types()
+    h = hashlib.sha256(repr((name, static, signature(*args), jax.__version__, _jaxlib_version(),
+                             jax.default_backend(), source_digest())).encode())
+    path = folder / f"{name}-{h.hexdigest()[:32]}.jaxexport"
+    exp = None
+    if path.is_file():
+        try:
+            exp = export.deserialize(bytearray(path.read_bytes()))
+        except Exception:   # damaged or from an incompatible build: export it again
+            exp = None
+    if exp is None:
+        exp = export.export(jax.jit(fn))(*args)
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(exp.serialize())
+        os.replace(tmp, path)
+    return jax.jit(exp.call)

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dpiu_jax import baselines, memory, metrics, model
+from dpiu_jax import baselines, compile_cache, memory, metrics, model
 from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches
 from dpiu_jax.train import checkpoint, loop
@@ -24,12 +24,15 @@ def load_checkpoint(path, cfg_override: Config | None = None):
     from dpiu_jax import config as config_lib
     meta = checkpoint.read_model_meta(path)
     cfg = cfg_override or config_lib.from_dict(meta["config"])
-    # shapes only: running init_params eagerly costs hundreds of small compilations
-    like = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
-    params, banks, meta = checkpoint.load_model(path, like, loop.empty_banks(cfg, exported=True),
-                                               cfg.memory.store_dtype)
-    params = jax.device_put(params)
-    return cfg, params, tuple(memory.trim(b) for b in banks), meta
+    if cfg_override is None:     # the arrays' own shapes; tests/test_shipped.py checks them
+        like = checkpoint.saved_params_like(path)
+    else:   # shapes of the given config (an incompatible checkpoint fails in the restore)
+        like = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
+    empty = jax.eval_shape(functools.partial(loop.empty_banks, cfg, exported=True))
+    params, banks, meta = checkpoint.load_model(path, like, empty, cfg.memory.store_dtype)
+    # host-side decoding and trimming, then one transfer (eager jnp ops would each compile)
+    params, banks = jax.device_put((params, tuple(memory.trim(b) for b in banks)))
+    return cfg, params, banks, meta
 
 
 def ready_banks(params, banks, cfg: Config) -> tuple:
@@ -42,19 +45,28 @@ def ready_banks(params, banks, cfg: Config) -> tuple:
 _prepare = jax.jit(model.prepare_banks, static_argnames=("cfg",))
 
 
-@functools.lru_cache(maxsize=None)
-def _predict_fn(cfg: Config, k: int):
-    # banks may be memory.Bank or model.ReadyBank (one trace each)
-    return jax.jit(functools.partial(model.predict, cfg=cfg, k=k))
+_programs: dict = {}
+
+
+def _predict_fn(cfg: Config, k: int, params, banks, batch, key):
+    """The jitted `model.predict` for arguments shaped like these (banks: `memory.Bank` or
+    `model.ReadyBank`), once per process; traced programs persist across processes when the
+    compilation cache is on (`compile_cache.program`)."""
+    sig = (cfg, k, compile_cache.signature(params, banks, batch, key))
+    if sig not in _programs:
+        _programs[sig] = compile_cache.program(
+            "predict", functools.partial(model.predict, cfg=cfg, k=k), params, banks, batch, key,
+            static=(cfg, k))
+    return _programs[sig]
 
 
 def predict_split(cfg: Config, params, banks, samples, k: int, eval_seed: int | None = None):
     """All predictions of a split with the fixed evaluation key: (traj [S, k, T, 2],
     intentions [S, k, 2], probs [S, k]) as numpy, and the seconds taken (after compilation)."""
-    fn = _predict_fn(cfg, k)
     banks = ready_banks(params, banks, cfg)
     key = jax.random.key(cfg.train.eval_seed if eval_seed is None else eval_seed)
     batches = list(iterate_batches(samples, EVAL_BATCH))
+    fn = _predict_fn(cfg, k, params, banks, batches[0], key)
     jax.block_until_ready(fn(params, banks, batches[0], jax.random.fold_in(key, 0)))   # compile
     t0 = time.perf_counter()
     outs = [fn(params, banks, b, jax.random.fold_in(key, i)) for i, b in enumerate(batches)]

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from dpiu_jax import compile_cache as _cache
 from dpiu_jax import model
 from dpiu_jax.batch import Batch
 
@@ -69,11 +70,20 @@ class Predictor:
         self.params = jax.device_put(params)
         self.banks = ready_banks(self.params, jax.device_put(banks), cfg)
         self.traces: collections.Counter = collections.Counter()
+        self._programs: dict = {}
 
-        def predict(params, banks, batch, key, k):
-            self.traces[(batch.obs.shape[0], k)] += 1
-            return model.predict(params, banks, batch, key, cfg=cfg, k=k)
-        self._predict = jax.jit(predict, static_argnames="k")
+    def _predict(self, params, banks, batch, key, k: int):
+        """The jitted `model.predict` of this bucket size and k (`compile_cache.program`: a
+        program traced by an earlier process is reused when the cache is on)."""
+        b = batch.obs.shape[0]
+        fn = self._programs.get((b, k))
+        if fn is None:
+            def predict(params, banks, batch, key):
+                self.traces[(b, k)] += 1
+                return model.predict(params, banks, batch, key, cfg=self.cfg, k=k)
+            fn = self._programs[(b, k)] = _cache.program(
+                "predict", predict, params, banks, batch, key, static=(self.cfg, k))
+        return fn(params, banks, batch, key)
 
     @classmethod
     def load(cls, path: str | os.PathLike, compile_cache: bool | str | os.PathLike = True
@@ -84,10 +94,9 @@ class Predictor:
         (`dpiu_jax.compile_cache.enable`: `$DPIU_JAX_CACHE`, else the user's cache folder),
         a path puts it there, False leaves JAX's settings alone.
         """
-        from dpiu_jax import compile_cache as cc
         from dpiu_jax.evaluation import load_checkpoint
         if compile_cache is not False:
-            cc.enable(None if compile_cache is True else compile_cache)
+            _cache.enable(None if compile_cache is True else compile_cache)
         return cls(*load_checkpoint(path))
 
     def predict(self, past, neighbours=None, neighbour_mask=None, *, k: int = 20,

@@ -24,7 +24,12 @@ def main():
     ap.add_argument("--data-root", default="../shared/data")
     ap.add_argument("--save")
     ap.add_argument("--compare")
+    ap.add_argument("--cache", help="turn the compilation and program cache on at this folder "
+                    "(compile_cache.enable), to check the exported-program path")
     args = ap.parse_args()
+    if args.cache:
+        from dpiu_jax import compile_cache
+        compile_cache.enable(args.cache)
     cfg, params, banks, _ = load_checkpoint(f"checkpoints/{args.dataset}")
     samples = load_split(args.dataset, "test", args.data_root, cfg.data)
     (traj, ints, probs), sec = predict_split(cfg, params, banks, samples, 20)

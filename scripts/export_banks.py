@@ -75,12 +75,10 @@ def main():
         export = lambda m: (m.export_augment, m.export_capacity)
         if export(cfg.memory) == export(old.memory):
             new_banks, msgs = banks, []
-        elif old.memory.export_augment:
-            raise ValueError(f"{args.checkpoint} already ships an augmented bank; re-export "
-                             "its memory from the training workdir instead")
-        else:
+        else:   # rebuilt from the training samples (an augmented bank cannot be un-augmented)
             train, _ = loop.load_training_data(cfg, args.data_root)
-            new_banks, msgs = loop.export_banks(cfg, params["ae"], train, banks)
+            new_banks, msgs = loop.export_banks(cfg, params["ae"], train,
+                                                None if old.memory.export_augment else banks)
         for r, bank in enumerate(new_banks):
             if int(np.asarray(bank.valid).sum()) < cfg.intent.prefilter[r]:
                 raise ValueError(f"scale {r}: the bank holds fewer items than the prefilter")

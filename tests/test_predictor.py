@@ -1,6 +1,7 @@
 """`dpiu_jax.Predictor` and `dpiu_jax.compile_cache`: equal to model.predict on the shipped SDD
 model, padding never changes a real row, one trace per (bucket, k), neighbour selection, and
-the cache folder rules (in a subprocess: the test process's JAX config is left alone)."""
+the cache folder rules (in a subprocess: the test process's JAX config is left alone), traced
+programs kept across processes (`compile_cache.program`)."""
 from __future__ import annotations
 
 import json
@@ -44,6 +45,7 @@ out["arg"] = compile_cache.enable(os.path.join(tmp, "arg"))
 os.environ["DPIU_JAX_CACHE"] = "0"
 out["off"] = compile_cache.enable()
 out["dir_after_off"] = jax.config.jax_compilation_cache_dir
+out["programs_after_off"] = compile_cache.programs_dir()
 print(json.dumps(out))
 """
 
@@ -163,9 +165,54 @@ def test_compile_cache_folders_and_no_change_on_import(tmp_path, monkeypatch):
     assert out["xdg_files"] > 0 and out["env_files"] > 0     # the second folder took effect
     assert out["env"] == str(tmp_path / "env") and out["arg"] == str(tmp_path / "arg")
     assert out["off"] is None and out["dir_after_off"] == str(tmp_path / "arg")
+    assert out["programs_after_off"] is None
     assert not (tmp_path / "home").exists()
     env["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path / "jax")     # a folder JAX was given wins
     r = subprocess.run([sys.executable, "-c", "from dpiu_jax import compile_cache as c; "
                         "print(c.enable())"], env=env, cwd=tmp_path, capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0 and r.stdout.strip() == str(tmp_path / "jax"), r.stderr[-2000:]
+
+
+@pytest.fixture
+def program_cache(tmp_path):
+    """compile_cache.enable at a temporary folder; JAX's settings and the module's restored."""
+    from jax.experimental.compilation_cache import compilation_cache as cc
+    names = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs",
+             "jax_persistent_cache_min_entry_size_bytes")
+    old = {n: getattr(jax.config, n) for n in names}, compile_cache._programs
+    compile_cache.enable(tmp_path / "cache")
+    try:
+        yield compile_cache.programs_dir()
+    finally:
+        for n, v in old[0].items():
+            jax.config.update(n, v)
+        compile_cache._programs = old[1]
+        cc.reset_cache()
+
+
+def test_programs_are_traced_once_per_machine_and_give_the_same_bits(program_cache):
+    """A second Predictor (as a new process would) runs the program the first one exported,
+    without tracing, bit for bit (that the exported program equals jax.jit(model.predict):
+    test_sdd_equals_model_predict..., whose fixture turns the cache on); a damaged program file is exported again; another k or
+    another config is another program."""
+    b = random_batch(np.random.default_rng(1), b=5, n=4, n_valid=2)
+    key = jax.random.key(5)
+    first = _tiny_predictor()
+    ref = first.predict(b.obs, b.nbr, b.nbr_mask, k=6, key=key)
+    assert dict(first.traces) == {(8, 6): 1}
+    files = sorted(program_cache.glob("predict-*.jaxexport"))
+    assert len(files) == 1
+    second = _tiny_predictor()
+    got = second.predict(b.obs, b.nbr, b.nbr_mask, k=6, key=key)
+    assert dict(second.traces) == {}                               # loaded, not traced
+    for x, y in zip(got, ref):
+        np.testing.assert_array_equal(x, y)
+    files[0].write_bytes(b"damaged")
+    third = _tiny_predictor()
+    for x, y in zip(third.predict(b.obs, b.nbr, b.nbr_mask, k=6, key=key), ref):
+        np.testing.assert_array_equal(x, y)
+    assert dict(third.traces) == {(8, 6): 1} and files[0].stat().st_size > 100
+    third.predict(b.obs, b.nbr, b.nbr_mask, k=4, key=key)
+    assert len(list(program_cache.glob("predict-*.jaxexport"))) == 2
+    assert not list(program_cache.glob(".*tmp"))                  # nothing half-written left

@@ -58,6 +58,22 @@ def test_shipped_checkpoint_loads_and_predicts(name, data_root):
     np.testing.assert_allclose(pred.traj[:, :, -1], pred.intentions, rtol=1e-4, atol=1e-3)
 
 
+@pytest.mark.parametrize("name", SHIPPED)
+def test_saved_parameter_shapes_are_those_of_the_config(name):
+    """`load_checkpoint` restores with the shapes read from the checkpoint itself: they must be
+    the ones its config builds (same tree, shapes and dtypes as `model.init_params`)."""
+    import functools
+
+    from dpiu_jax import config as config_lib
+    path = ROOT / "checkpoints" / name
+    cfg = config_lib.from_dict(checkpoint.read_model_meta(path)["config"])
+    ref = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
+    got = checkpoint.saved_params_like(path)
+    assert jax.tree_util.tree_structure(got) == jax.tree_util.tree_structure(ref)
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):
+        assert (a.shape, a.dtype) == (b.shape, b.dtype)
+
+
 def test_damaged_checkpoint_is_refused(tmp_path):
     src = ROOT / "checkpoints" / "apolloscape"
     dst = tmp_path / "apolloscape"

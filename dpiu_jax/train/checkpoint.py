@@ -97,15 +97,21 @@ class Manager:
             meta=ocp.args.JsonSave(meta)), force=True)
         self._mngr.wait_until_finished()
 
-    def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict]:
+    def restore(self, like: Any, step: int | None = None, numpy: bool = False
+                ) -> tuple[Any, dict]:
+        """(state shaped like `like`, meta); `numpy`: the arrays as host numpy arrays."""
         step = self.latest() if step is None else step
         if step is None:
             raise CheckpointError(f"{self.directory}: no checkpoint found")
         try:
             abstract = _abstract(like)
+            if numpy:
+                args = jax.tree.map(lambda a: ocp.RestoreArgs(restore_type=np.ndarray, dtype=a.dtype),
+                                    abstract)
+            else:
+                args = ocp.checkpoint_utils.construct_restore_args(abstract)
             r = self._mngr.restore(step, args=ocp.args.Composite(
-                state=ocp.args.PyTreeRestore(
-                    abstract, restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)),
+                state=ocp.args.PyTreeRestore(abstract, restore_args=args),
                 meta=ocp.args.JsonRestore()))
         except Exception as e:  # orbax raises many types; report one clear error
             raise CheckpointError(
@@ -162,13 +168,17 @@ def encode_banks(banks, store_dtype: str):
 
 
 def decode_banks(stored, store_dtype: str, like_banks):
-    """Inverse of `encode_banks`: float32 `memory.Bank`s (of the type of `like_banks`)."""
+    """Inverse of `encode_banks`, on the host: float32 numpy `memory.Bank`s (of the type of
+    `like_banks`). The casts are exact and the int8 rows take one float32 product each, the
+    same bits as on the device."""
+    f32 = lambda x: np.asarray(x, np.float32)
     if store_dtype != "int8":
-        return cast_banks(stored, jnp.float32)
-    f32 = lambda x: jnp.asarray(x, jnp.float32)
+        return tuple(type(lb)(*(f32(x) if np.issubdtype(np.asarray(x).dtype, np.floating)
+                                else np.asarray(x) for x in b))
+                     for b, lb in zip(stored, like_banks))
     return tuple(type(lb)(f32(d["keys"]) * f32(d["key_scale"])[:, None],
                           f32(d["values"]) * f32(d["value_scale"])[:, None],
-                          f32(d["starts"]), f32(d["dests"]), jnp.asarray(d["valid"], bool))
+                          f32(d["starts"]), f32(d["dests"]), np.asarray(d["valid"], bool))
                  for d, lb in zip(stored, like_banks))
 
 
@@ -190,15 +200,45 @@ def model_dir_for_write(path: str | Path) -> Path:
 
 
 def load_model(path: str | Path, like_params: dict, like_banks: tuple, store_dtype: str):
-    """Restore (params, banks as float32, meta) from a model directory or workdir."""
+    """Restore (params, banks as float32, meta) from a model directory or workdir, as host
+    numpy arrays (like_params, like_banks: arrays or `jax.ShapeDtypeStruct`s)."""
     d = model_dir(path)
     if not d.is_dir():
         raise CheckpointError(f"{path}: no model checkpoint here (expected {d}/<step>/)")
     m = Manager(d, max_to_keep=1)
     like = {"params": like_params, "banks": jax.eval_shape(functools.partial(encode_banks, store_dtype=store_dtype), like_banks)}
-    state, meta = m.restore(like)
+    state, meta = m.restore(like, numpy=True)
     m.close()
     return state["params"], decode_banks(state["banks"], store_dtype, like_banks), meta
+
+
+def _tuples(tree):
+    """Orbax metadata lists every sequence as a list; the parameter trees hold tuples."""
+    if isinstance(tree, dict):
+        return {k: _tuples(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return tuple(_tuples(v) for v in tree)
+    return tree
+
+
+def saved_params_like(path: str | Path) -> dict:
+    """The parameter tree of a model checkpoint as `jax.ShapeDtypeStruct`s, read from the
+    checkpoint's own array metadata (milliseconds, where tracing `model.init_params` for a
+    template takes seconds). For a checkpoint restored with the config it was saved with."""
+    d = model_dir(path)
+    m = Manager(d, max_to_keep=1)
+    step = m.latest()
+    m.close()
+    if step is None:
+        raise CheckpointError(f"{path}: no model checkpoint here (expected {d}/<step>/)")
+    try:
+        md = ocp.PyTreeCheckpointHandler().metadata((d / str(step) / "state").absolute())
+        tree = md.tree if hasattr(md, "tree") else md
+        return _tuples(jax.tree.map(lambda a: jax.ShapeDtypeStruct(tuple(a.shape), a.dtype),
+                                    dict(tree)["params"]))
+    except Exception as e:  # orbax raises many types; report one clear error
+        raise CheckpointError(f"{d}/{step}: array metadata cannot be read "
+                              f"({type(e).__name__}: {str(e)[:300]})") from None
 
 
 def rewrite_model_meta(path: str | Path, meta: dict) -> None:
@@ -227,5 +267,5 @@ def read_model_meta(path: str | Path) -> dict:
     return meta
 
 
-__all__ = ["CheckpointError", "Manager", "versions", "checksums", "verify", "save_model", "load_model", "read_model_meta",
+__all__ = ["CheckpointError", "Manager", "versions", "checksums", "verify", "save_model", "load_model", "read_model_meta", "saved_params_like",
            "model_dir", "cast_banks", "int8_rows", "encode_banks", "decode_banks"]

@@ -116,13 +116,13 @@ def build_banks(cfg: Config, ae_params, samples, bank_features=None,
     return tuple(banks), msgs
 
 
-def export_banks(cfg: Config, ae_params, train, banks: tuple, bank_features=None
+def export_banks(cfg: Config, ae_params, train, banks: tuple | None, bank_features=None
                  ) -> tuple[tuple, list[str]]:
     """The banks an exported model ships: the training-time `banks` themselves, or, when
-    `cfg.memory.export_augment` is set, banks rebuilt from `bank_samples(train, augment)` at
-    `cfg.memory.export_capacity` (MemoryConfig)."""
+    `cfg.memory.export_augment` is set (or `banks` is None), banks rebuilt from
+    `bank_samples(train, augment)` at `cfg.memory.export_capacity` (MemoryConfig)."""
     mc = cfg.memory
-    if not mc.export_augment:
+    if not mc.export_augment and banks is not None:
         return banks, []
     return build_banks(cfg, ae_params, bank_samples(train, mc.export_augment), bank_features,
                        capacity=mc.export_capacity or mc.capacity)
