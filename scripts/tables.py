@@ -444,15 +444,16 @@ def perf_table():
     aps = lambda r: "{:.0f}".format(r["agents_per_second"])
     comp = lambda r: "{:.1f}".format(_slowest(r["compile_seconds"]))
     prev = lambda f: f(old) if old else "-"
-    fc = b.get("first_call_seconds") or {}
-    first = "{:.1f} / {:.1f}".format(fc["cold"], fc["warm"]) if fc else "-"
+    def first(r):
+        fc = (r or {}).get("first_call_seconds") or {}
+        return "{:.1f} / {:.1f}".format(fc["cold"], fc["warm"]) if fc else "-"
     rows = [f"| {b['dataset'].upper()} {b['split']} split, K = {b['k']}, `{b['checkpoint']}` | now | previous | target |",
             "|---|---:|---:|---:|",
             f"| batch-1 latency, median / p90 (ms) | {lat(b)} | {prev(lat)} | ≤ 6.5 |",
             f"| whole test set, {b['agents']} agents in batches of {b['eval_batch_size']} (s) | {test(b)} | "
             f"{prev(test)} | ≤ 3 (PECNet's code: {PECNET_TESTSET_SECONDS}) |",
             f"| agents per second | {aps(b)} | {prev(aps)} | |",
-            f"| first prediction from a fresh process, cold / warm compilation cache (s) | {first} | - | warm ≤ 2 |",
+            f"| first prediction from a fresh process, cold / warm compilation cache (s) | {first(b)} | {first(old)} | warm ≤ 2 |",
             f"| compilation, slowest function (s) | {comp(b)} | {prev(comp)} | |"]
     m = b.get("machine") or {}
     if m:
