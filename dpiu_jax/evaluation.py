@@ -24,10 +24,10 @@ def load_checkpoint(path, cfg_override: Config | None = None):
     from dpiu_jax import config as config_lib
     meta = checkpoint.read_model_meta(path)
     cfg = cfg_override or config_lib.from_dict(meta["config"])
-    if cfg_override is None:     # the arrays' own shapes; tests/test_shipped.py checks them
-        like = checkpoint.saved_params_like(path)
-    else:   # shapes of the given config (an incompatible checkpoint fails in the restore)
-        like = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
+    like = checkpoint.saved_params_like(path)   # the arrays' own shapes (tests/test_shipped.py)
+    if cfg_override is not None:   # the given config's (an incompatible checkpoint fails to restore)
+        full = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
+        like = {k: v for k, v in full.items() if k in like}   # older checkpoints hold "disc" too
     empty = jax.eval_shape(functools.partial(loop.empty_banks, cfg, exported=True))
     params, banks, meta = checkpoint.load_model(path, like, empty, cfg.memory.store_dtype)
     # host-side decoding and trimming, then one transfer (eager jnp ops would each compile)

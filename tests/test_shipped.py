@@ -69,6 +69,8 @@ def test_saved_parameter_shapes_are_those_of_the_config(name):
     cfg = config_lib.from_dict(checkpoint.read_model_meta(path)["config"])
     ref = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
     got = checkpoint.saved_params_like(path)
+    assert {"ae", "addr", "gen"} <= set(got) <= set(ref)     # "disc" only in older checkpoints
+    ref = {k: v for k, v in ref.items() if k in got}
     assert jax.tree_util.tree_structure(got) == jax.tree_util.tree_structure(ref)
     for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):
         assert (a.shape, a.dtype) == (b.shape, b.dtype)

@@ -29,6 +29,9 @@ def test_train_then_evaluate_end_to_end(trained):
     assert cfg == tiny_config()
     assert meta["versions"]["jax"] == jax.__version__ and meta["data"]["dataset"] == "synthetic"
     assert set(meta["seconds"]) == {"ae", "bank", "addr_warm", "addr", "gan"}
+    assert set(params) == {"ae", "addr", "gen"}        # the exported model: no discriminator
+    _, p_old, _, _ = evaluation.load_checkpoint(trained, cfg_override=cfg)   # the config's shapes
+    assert set(p_old) == set(params)
     samples = load_split("synthetic", "test", None, cfg.data)
     res, preds = evaluation.evaluate_model(cfg, params, banks, samples, [2, 6])
     for k in (2, 6):

@@ -2,7 +2,8 @@
 
 Layout of a workdir:
   ckpt/<n>/      resumable run states (every train state, banks, JSON meta), atomic, last 2 kept
-  model/<n>/     the exported model: best params + memory banks (float16) + JSON meta
+  model/<n>/     the exported model: best inference params (no discriminator) + memory banks
+                 (float16 or int8, `memory.store_dtype`) + JSON meta
   config.json    the resolved config; metrics.jsonl, the training log
 """
 from __future__ import annotations
@@ -188,9 +189,15 @@ def model_dir(path: str | Path) -> Path:
     return p / "model" if (p / "model").is_dir() else p
 
 
+TRAINING_ONLY = ("disc",)     # parameters a model checkpoint leaves out: inference never uses them
+
+
 def save_model(path: str | Path, params: dict, banks: tuple, meta: dict, store_dtype: str) -> None:
+    """Write the exported model: the inference parameters (not `TRAINING_ONLY`'s), the banks
+    encoded as `store_dtype`, the JSON meta and the checksums of every array."""
     m = Manager(model_dir_for_write(path), max_to_keep=1)
     step = (m.latest() or 0) + 1
+    params = {k: v for k, v in params.items() if k not in TRAINING_ONLY}
     m.save(step, {"params": params, "banks": encode_banks(banks, store_dtype)}, meta)
     m.close()
 
@@ -267,5 +274,5 @@ def read_model_meta(path: str | Path) -> dict:
     return meta
 
 
-__all__ = ["CheckpointError", "Manager", "versions", "checksums", "verify", "save_model", "load_model", "read_model_meta", "saved_params_like",
+__all__ = ["CheckpointError", "Manager", "versions", "checksums", "verify", "save_model", "load_model", "read_model_meta", "saved_params_like", "TRAINING_ONLY",
            "model_dir", "cast_banks", "int8_rows", "encode_banks", "decode_banks"]
