@@ -8,7 +8,10 @@ overrides) evaluated at K = 20 under several evaluation keys, mean and spread pe
 
 The rule used for the shipped checkpoints (issue 15): among the candidates whose model directory
 fits --max-mb (issue 13: 10 MB), the one with the lowest mean validation minFDE_20 replaces the
-shipped one if it is lower by more than 1 %; the test split is never read here.
+shipped one if it is lower by more than 1 %, or whatever its score if the shipped one is over
+the size limit; the test split is never read here. `--reuse` takes the evaluations of
+candidates already in --out (same checkpoint, overrides, keys and model size) instead of
+repeating them, e.g. to add a candidate.
 """
 from __future__ import annotations
 
@@ -51,15 +54,27 @@ def main():
     ap.add_argument("--shipped", default="short", help="the candidate that is shipped now")
     ap.add_argument("--max-mb", type=float, default=10.0, help="size limit of a shipped model directory")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--reuse", action="store_true", help="reuse matching evaluations in --out")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
+    old = (json.loads(Path(args.out).read_text())
+           if args.reuse and Path(args.out).exists() else {"candidates": {}})
     rec = {"dataset": args.dataset, "split": "val", "seeds": seeds, "shipped": args.shipped,
            "rule": f"among candidates of at most {args.max_mb} MB, the lowest mean minFDE_20 replaces "
-                   "the shipped candidate if lower by more than 1 %",
+                   "the shipped candidate if lower by more than 1 %, or whatever its score if the "
+                   f"shipped one is over {args.max_mb} MB",
            "candidates": {}}
     samples = None
     for text in args.candidate:
         name, path, overrides = parse_candidate(text)
+        mb = sum(f.stat().st_size for f in model_dir(path).rglob("*") if f.is_file()) / 2 ** 20
+        prev = old["candidates"].get(name)
+        if (prev and old.get("seeds") == seeds and old.get("dataset") == args.dataset and
+                (prev["checkpoint"], prev["overrides"], prev["mb"]) == (path, overrides, mb)):
+            rec["candidates"][name] = prev
+            print(name, f"{mb:.1f} MB (reused from {args.out})", flush=True)
+            rec["agents"] = old.get("agents")
+            continue
         cfg, params, banks, _ = load_checkpoint(path)
         if overrides:
             cfg = config_lib.replace(cfg, **overrides)
@@ -69,19 +84,21 @@ def main():
         runs = [evaluate_model(cfg, params, banks, samples, [20], s)[0] for s in seeds]
         mean = {m: statistics.mean(r[m] for r in runs) for m in METRICS}
         std = {m: statistics.pstdev(r[m] for r in runs) for m in METRICS}
-        mb = sum(f.stat().st_size for f in model_dir(path).rglob("*") if f.is_file()) / 2 ** 20
         rec["candidates"][name] = {"checkpoint": path, "overrides": overrides, "mb": mb, "mean": mean,
                                    "std": std, "runs": [{m: r[m] for m in METRICS} for r in runs]}
         print(name, f"{mb:.1f} MB", {m: f"{mean[m]:.4f} ± {std[m]:.4f}" for m in METRICS}, flush=True)
-    rec["agents"] = len(samples)
+    if samples is not None:
+        rec["agents"] = len(samples)
     c = rec["candidates"]
     fits = [n for n in c if c[n]["mb"] <= args.max_mb] or list(c)
     best = min(fits, key=lambda n: c[n]["mean"]["minFDE_20"])
     ship = c.get(args.shipped)
     gain = 1 - c[best]["mean"]["minFDE_20"] / ship["mean"]["minFDE_20"] if ship else None
-    rec["choice"] = best if ship is None or gain > 0.01 else args.shipped
+    too_big = ship is not None and ship["mb"] > args.max_mb
+    rec["choice"] = best if ship is None or gain > 0.01 or too_big else args.shipped
     rec["best_gain_over_shipped"] = gain
-    print("choice:", rec["choice"], f"(best {best}, {100 * gain:.2f} % below {args.shipped})" if ship else "")
+    print("choice:", rec["choice"], f"(best {best}, {100 * gain:.2f} % below {args.shipped}"
+          + (f", which is over {args.max_mb} MB)" if too_big else ")") if ship else "")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(rec, indent=2) + "\n")
 

@@ -12,6 +12,9 @@ One JSON line per run goes to stdout and to --out.
   # a subset of VARIANTS (by index) under other evaluation keys, no oracle:
   python experiments/selection_study.py --checkpoint checkpoints/zara1 --data-root ../shared/data \\
       --variants 10 0 --eval-seeds 1 2 3 --out results/selection/zara1_seeds.jsonl
+  # every variant relative to the paper's chain on a checkpoint shipped with another selection:
+  python experiments/selection_study.py --checkpoint runs/zara1_long --paper-base \
+      --data-root ../shared/data --out results/selection/zara1_long.jsonl
 """
 import argparse
 import json
@@ -44,6 +47,9 @@ def main():
     ap.add_argument("--variants", type=int, nargs="+", help="indices into VARIANTS (default: all)")
     ap.add_argument("--eval-seeds", type=int, nargs="+",
                     help="evaluation keys (default: the config's train.eval_seed, with the oracle)")
+    ap.add_argument("--paper-base", action="store_true",
+                    help="apply every variant on top of the paper's chain (the last variant), not "
+                         "on the checkpoint's own selection settings (zara1, zara2: facility)")
     args = ap.parse_args()
 
     import jax
@@ -55,6 +61,8 @@ def main():
     from dpiu_jax.train import loop, stages
 
     cfg, params, banks, _ = evaluation.load_checkpoint(args.checkpoint)
+    if args.paper_base:
+        cfg = config_lib.replace(cfg, **VARIANTS[-1])
     val = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)
     banks = evaluation.ready_banks(params, banks, cfg)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -159,12 +159,14 @@ def seeds_table():
 
 
 def train_seeds_table():
-    """Mean ± std over training seeds: the shipped model plus results/train_seeds/<d>_seed*.json."""
+    """Mean ± std over training seeds of the short schedule: the configured seed's short model
+    (results/models_short/<d>.json once a long-schedule model ships, else results/models/) plus
+    results/train_seeds/<d>_seed*.json."""
     import configs
     rows = ["| dataset | training seeds | ADE_20 mean ± std | FDE_20 mean ± std | per seed (ADE / FDE) |",
             "|---|---|---|---|---|"]
     found = False
-    models = load("models/*.json")
+    models = {**load("models/*.json"), **load("models_short/*.json")}
     for d in DATASETS:
         ps = sorted(Path("results/train_seeds").glob(f"{d}_seed*.json"))
         if not ps or d not in models:
@@ -268,7 +270,7 @@ SELECTION = [({}, "paper: k-means (eq. 15-16)"), ({"intent.selection_restarts": 
 def selection_table():
     """Validation minFDE_20 (and the benchmark's ADE) of each intention selection, with the
     oracle (the best of all ~540 coarse intentions), results/selection/<d>.jsonl."""
-    names = DATASETS + ["sdd_long", "univ_long"]     # <d>_long: the long-schedule networks
+    names = DATASETS + ["sdd_long", "univ_long", "zara1_long"]   # <d>_long: long-schedule networks
     runs = {d: [r for r in _jsonl(f"results/selection/{d}.jsonl") if "eval_seed" not in r] for d in names}
     runs = {d: r for d, r in runs.items() if r}
     if not runs:
