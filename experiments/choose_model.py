@@ -97,7 +97,8 @@ def main():
     too_big = ship is not None and ship["mb"] > args.max_mb
     rec["choice"] = best if ship is None or gain > 0.01 or too_big else args.shipped
     rec["best_gain_over_shipped"] = gain
-    print("choice:", rec["choice"], f"(best {best}, {100 * gain:.2f} % below {args.shipped}"
+    print("choice:", rec["choice"], f"(best {best}, {100 * abs(gain):.2f} % "
+          f"{'below' if gain >= 0 else 'above'} {args.shipped}"
           + (f", which is over {args.max_mb} MB)" if too_big else ")") if ship else "")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(rec, indent=2) + "\n")

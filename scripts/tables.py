@@ -270,7 +270,7 @@ SELECTION = [({}, "paper: k-means (eq. 15-16)"), ({"intent.selection_restarts": 
 def selection_table():
     """Validation minFDE_20 (and the benchmark's ADE) of each intention selection, with the
     oracle (the best of all ~540 coarse intentions), results/selection/<d>.jsonl."""
-    names = DATASETS + ["sdd_long", "univ_long", "zara1_long"]   # <d>_long: long-schedule networks
+    names = DATASETS + ["sdd_long", "univ_long", "zara1_long", "zara2_long"]   # <d>_long: long-schedule networks
     runs = {d: [r for r in _jsonl(f"results/selection/{d}.jsonl") if "eval_seed" not in r] for d in names}
     runs = {d: r for d, r in runs.items() if r}
     if not runs:
@@ -344,13 +344,15 @@ def schedule_table():
                       (f", {bl:.3f}" if bl is not None else ", -") + f", {wl:.0f} ({wl / max(run, 1):.1f})")
             rows.append(f"| {d} | {st} | {cell_s} | {cell_l} |")
         rows.append(f"| {d} | all | {sum(ms['seconds'].values()) / 60:.1f} min | {sum(ml['seconds'].values()) / 60:.1f} min |")
-        vs = {k: Path(f"results/schedule/{d}_val_{k}.json") for k in ("short", "long", "long_int8")}
+        vs = {k: Path(f"results/schedule/{d}_val_{k}.json") for k in ("short", "short_int8", "long", "long_int8")}
         vals = {k: json.loads(p.read_text()) for k, p in vs.items() if p.exists()}
         cell = lambda r: (f"{r['minADE_20']:.3f} / {r['minFDE_20']:.3f} / {r['ADE_at_minFDE_20']:.3f}"
                           if r else "-")
         if "short" in vals and "long" in vals:
             rows.append(f"| {d} | exported model on validation, minADE / minFDE / ADE@minFDE (K = 20) | "
-                        f"{cell(vals['short'])} | {cell(vals['long'])}"
+                        f"{cell(vals['short'])}"
+                        + (f"; int8 banks: {cell(vals['short_int8'])}" if "short_int8" in vals else "")
+                        + f" | {cell(vals['long'])}"
                         + (f"; int8 banks: {cell(vals['long_int8'])}" if "long_int8" in vals else "") + " |")
     return "\n".join(rows) if found else "(no long-schedule model yet)"
 

@@ -20,6 +20,25 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.name for p in (ROOT / "checkpoints").iterdir() if p.is_dir())
 
 
+# Issue 13: a shipped model directory stays under 10 MB. eth and hotel still ship their 17 MB
+# short-schedule models until their long-schedule retrains replace them (committed once).
+MAX_MB = 10.0
+OVER_LIMIT_PENDING_RETRAIN = {"eth", "hotel"}
+
+
+def _mb(path: Path) -> float:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 2**20
+
+
+def test_shipped_checkpoints_fit_the_size_limit():
+    sizes = {d: _mb(ROOT / "checkpoints" / d) for d in SHIPPED}
+    too_big = {d: round(mb, 1) for d, mb in sizes.items()
+               if mb > MAX_MB and d not in OVER_LIMIT_PENDING_RETRAIN}
+    assert not too_big, f"over {MAX_MB} MB: {too_big}"
+    stale = {d for d in OVER_LIMIT_PENDING_RETRAIN if d in sizes and sizes[d] <= MAX_MB}
+    assert not stale, f"now within {MAX_MB} MB, drop from OVER_LIMIT_PENDING_RETRAIN: {stale}"
+
+
 def test_checksums_match_hashlib_and_see_every_change():
     a = np.arange(12, dtype=np.float32).reshape(3, 4)
     tree = {"w": a, "b": [np.zeros(2, np.int8)]}
