@@ -131,6 +131,7 @@ def evaluate_main(argv=None):
         from dpiu_jax import evaluation
         from dpiu_jax.config import DataConfig
         from dpiu_jax.data import UNITS, load_split
+        from dpiu_jax.predictor import load_prepared
 
         record = {}
         if args.baseline:
@@ -147,7 +148,7 @@ def evaluate_main(argv=None):
                     f"no trained model at {ckpt}. Train one with `python train.py"
                     f"{' --dataset ' + args.dataset if args.dataset else ''}` or pass "
                     "--checkpoint checkpoints/<dataset> (shipped models)")
-            cfg, params, banks, meta = evaluation.load_checkpoint(ckpt)
+            cfg, params, banks, meta = load_prepared(ckpt)
             overrides = {}
             for kv in args.set:
                 k, _, v = kv.partition("=")

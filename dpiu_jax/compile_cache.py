@@ -17,7 +17,9 @@ the first process exports it (`jax.export`, serialized StableHLO) into `dpiu-pro
 the cache folder, later processes deserialize it instead of tracing. A program is keyed by its
 name, its static arguments, the shapes, dtypes and tree of its inputs, the JAX/jaxlib versions,
 the backend and a digest of this package's source, so an edited or upgraded package never runs
-an old program. With the cache off, `program` is plain `jax.jit`.
+an old program. With the cache off, `program` is plain `jax.jit`. `prepared_model` does the
+same for loading: a checkpoint restored and its banks prepared once are read back from
+`dpiu-models/` by later processes (without importing orbax).
 """
 from __future__ import annotations
 
@@ -147,3 +149,65 @@ def program(name: str, fn, *args, static: tuple = ()):
         tmp.write_bytes(exp.serialize())
         os.replace(tmp, path)
     return jax.jit(exp.call)
+
+
+_MODELS = "dpiu-models"
+
+
+def _model_key(path) -> tuple[str, str]:
+    """(a digest of the model directory's location, a digest of everything a prepared model
+    depends on: the name, size and modification time of each of its files, this package's
+    source, the JAX/jaxlib versions and the backend). Any rewrite of a checkpoint file, a
+    damaged one included, changes the second."""
+    import jax
+
+    d = Path(path)
+    d = (d / "model" if (d / "model").is_dir() else d).resolve()   # as checkpoint.model_dir
+    h = hashlib.sha256(repr((jax.__version__, _jaxlib_version(), jax.default_backend(),
+                             source_digest())).encode())
+    for f in sorted(p for p in d.rglob("*") if p.is_file()):
+        st = f.stat()
+        h.update(f"{f.relative_to(d)}|{st.st_size}|{st.st_mtime_ns}\n".encode())
+    return hashlib.sha256(str(d).encode()).hexdigest()[:16], h.hexdigest()[:32]
+
+
+def prepared_model(path, build):
+    """(cfg, params, banks, meta) of the model at `path`, the banks as `model.ReadyBank`s.
+
+    `build()` returns them (loading the checkpoint, its checksums verified, and
+    `model.prepare_banks`). With the cache on (`enable`) the result is also kept in
+    `<cache folder>/dpiu-models/` as host arrays behind a sha256 of its bytes, and a later
+    process with the same checkpoint files, package source and JAX reads it back instead of
+    restoring the checkpoint with orbax and preparing its banks again: the same arrays, bit
+    for bit. A changed checkpoint file (size or modification time) misses the cache and goes
+    through `build`, so a damaged checkpoint is still refused; a damaged or unreadable cache
+    file is rebuilt. One file per model directory: writing it removes the older ones.
+    """
+    import pickle
+
+    import jax
+    folder = programs_dir()
+    if folder is None:
+        return build()
+    folder = folder.parent / _MODELS
+    where, key = _model_key(path)
+    target = folder / f"{where}-{key}.pkl"
+    if target.is_file():
+        blob = target.read_bytes()
+        digest, payload = blob[:64], blob[65:]
+        if hashlib.sha256(payload).hexdigest().encode() == digest:
+            try:
+                cfg, params, banks, meta = pickle.loads(payload)
+                return cfg, *jax.device_put((params, banks)), meta
+            except Exception:   # from another build of the package: rebuild it
+                pass
+    cfg, params, banks, meta = build()
+    payload = pickle.dumps((cfg, *jax.device_get((params, banks)), meta), protocol=5)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+    os.replace(tmp, target)
+    for old in folder.glob(f"{where}-*.pkl"):
+        if old != target:
+            old.unlink(missing_ok=True)
+    return cfg, params, banks, meta

@@ -24,6 +24,18 @@ from dpiu_jax.batch import Batch
 BUCKETS = (1, 8, 64, 512)
 
 
+def load_prepared(path: str | os.PathLike):
+    """(cfg, params, banks as `model.ReadyBank`s, meta) of a model directory or training
+    workdir: `evaluation.load_checkpoint` and `model.prepare_banks`, or, when the cache is on,
+    the same arrays read back from the prepared-model cache (`compile_cache.prepared_model`),
+    which skips orbax altogether."""
+    def build():
+        from dpiu_jax.evaluation import load_checkpoint, ready_banks
+        cfg, params, banks, meta = load_checkpoint(path)
+        return cfg, params, ready_banks(params, banks, cfg), meta
+    return _cache.prepared_model(path, build)
+
+
 class Forecast(NamedTuple):
     """trajectories: [N, k, T_pred, 2] and intentions: [N, k, 2] in world units;
     probabilities: [N, k], summing to 1 per agent, descending."""
@@ -65,10 +77,12 @@ class Predictor:
 
     def __init__(self, cfg, params, banks, meta: dict | None = None):
         self.cfg, self.meta = cfg, meta or {}
-        from dpiu_jax.evaluation import ready_banks
         # once, not every call: on the device, the bank's query-independent work done
         self.params = jax.device_put(params)
-        self.banks = ready_banks(self.params, jax.device_put(banks), cfg)
+        self.banks = jax.device_put(tuple(banks))
+        if not isinstance(self.banks[0], model.ReadyBank):
+            from dpiu_jax.evaluation import ready_banks
+            self.banks = ready_banks(self.params, self.banks, cfg)
         self.traces: collections.Counter = collections.Counter()
         self._programs: dict = {}
 
@@ -88,16 +102,15 @@ class Predictor:
     @classmethod
     def load(cls, path: str | os.PathLike, compile_cache: bool | str | os.PathLike = True
              ) -> "Predictor":
-        """A model directory or training workdir (`evaluation.load_checkpoint`).
+        """A model directory or training workdir (`load_prepared`).
 
         compile_cache: True turns on the persistent compilation cache
         (`dpiu_jax.compile_cache.enable`: `$DPIU_JAX_CACHE`, else the user's cache folder),
         a path puts it there, False leaves JAX's settings alone.
         """
-        from dpiu_jax.evaluation import load_checkpoint
         if compile_cache is not False:
             _cache.enable(None if compile_cache is True else compile_cache)
-        return cls(*load_checkpoint(path))
+        return cls(*load_prepared(path))
 
     def predict(self, past, neighbours=None, neighbour_mask=None, *, k: int = 20,
                 key: jax.Array | None = None) -> Forecast:

@@ -216,3 +216,52 @@ def test_programs_are_traced_once_per_machine_and_give_the_same_bits(program_cac
     third.predict(b.obs, b.nbr, b.nbr_mask, k=4, key=key)
     assert len(list(program_cache.glob("predict-*.jaxexport"))) == 2
     assert not list(program_cache.glob(".*tmp"))                  # nothing half-written left
+
+
+def _xor_middle(path: Path, n: int = 300) -> None:
+    raw = bytearray(path.read_bytes())
+    mid = len(raw) // 2
+    for i in range(mid, mid + n):
+        raw[i] ^= 0x5A
+    path.write_bytes(bytes(raw))
+
+
+def test_prepared_models_are_read_back_bit_for_bit_and_never_hide_damage(program_cache, tmp_path,
+                                                                         monkeypatch):
+    """`compile_cache.prepared_model` (`Predictor.load`, evaluate.py): the first load writes the
+    restored parameters and prepared banks, a second reads them back without orbax and equals
+    `load_checkpoint` + `ready_banks` bit for bit; a damaged cache file is rebuilt; a damaged
+    checkpoint file misses the cache and is refused as without it."""
+    import shutil
+
+    from dpiu_jax import evaluation
+    from dpiu_jax.predictor import load_prepared
+    from dpiu_jax.train import checkpoint
+    ckpt = tmp_path / "apolloscape"
+    shutil.copytree(ROOT / "checkpoints" / "apolloscape", ckpt)
+    cfg, params, banks, meta = evaluation.load_checkpoint(ckpt)
+    ref = jax.device_get((params, evaluation.ready_banks(params, banks, cfg)))
+    models = program_cache.parent / "dpiu-models"
+
+    def same(got):
+        g_cfg, g_params, g_banks, g_meta = got
+        assert g_cfg == cfg and g_meta == meta and isinstance(g_banks[0], model.ReadyBank)
+        g = jax.device_get((g_params, g_banks))
+        assert jax.tree.structure(g) == jax.tree.structure(ref)
+        for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(ref)):
+            assert a.dtype == b.dtype and a.shape == b.shape
+            np.testing.assert_array_equal(a, b)
+
+    same(load_prepared(ckpt))                                      # built, then written
+    (cached,) = models.glob("*.pkl")
+    with monkeypatch.context() as m:                               # read back: no checkpoint read
+        m.setattr(evaluation, "load_checkpoint", lambda *a, **k: pytest.fail("restored again"))
+        same(load_prepared(ckpt))
+    _xor_middle(cached)                                            # damaged cache: rebuilt
+    same(load_prepared(ckpt))
+    assert list(models.glob("*.pkl")) == [cached] and not list(models.glob(".*tmp"))
+    data = max((p for p in ckpt.rglob("*") if p.is_file() and p.parent.name == "d"),
+               key=lambda p: p.stat().st_size)
+    _xor_middle(data)                                              # damaged checkpoint: refused
+    with pytest.raises(checkpoint.CheckpointError, match="is damaged"):
+        load_prepared(ckpt)
