@@ -1,4 +1,5 @@
-"""The one padded layout that every dataset produces and the model consumes.
+"""The one padded layout that every dataset produces and the model consumes (`Batch`), and
+what the model returns (`Prediction`).
 
 All arrays are in the dataset's world units (meters or pixels), absolute coordinates.
 Shapes are static per dataset (B = batch size, N = `DataConfig.max_neighbors`), so the
@@ -28,3 +29,11 @@ class Batch(NamedTuple):
     nbr_mask: np.ndarray
     mask: np.ndarray
     agent_type: np.ndarray
+
+
+class Prediction(NamedTuple):
+    """What `model.predict` returns. traj: [B, K, T_pred, 2] world coordinates; intentions:
+    [B, K, 2] world; probs: [B, K]."""
+    traj: np.ndarray
+    intentions: np.ndarray
+    probs: np.ndarray

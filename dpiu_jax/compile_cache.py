@@ -95,8 +95,8 @@ def _register_types() -> None:
     """The package's NamedTuples that cross a program boundary, for (de)serialization."""
     from jax import export
 
-    from dpiu_jax import batch, memory, model
-    for cls in (batch.Batch, memory.Bank, model.ReadyBank, model.Prediction):
+    from dpiu_jax import batch, memory
+    for cls in (batch.Batch, memory.Bank, memory.ReadyBank, batch.Prediction):
         try:
             export.register_namedtuple_serialization(cls, serialized_name=f"dpiu_jax.{cls.__name__}")
         except ValueError:          # registered already

@@ -13,7 +13,8 @@ import jax
 import jax.numpy as jnp
 
 from dpiu_jax import intent, memory
-from dpiu_jax.batch import Batch
+from dpiu_jax.memory import ReadyBank
+from dpiu_jax.batch import Batch, Prediction
 from dpiu_jax.config import Config
 from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
 from dpiu_jax.nn.intention import decode_dest
@@ -25,24 +26,6 @@ class Modules(NamedTuple):
     addr: tuple[Addresser, ...]
     gen: Generator
     disc: Discriminator
-
-
-class ReadyBank(NamedTuple):
-    """One scale's bank with its query-independent work done once (`prepare_banks`), for
-    inference: unit_keys [M, 2F] (the keys divided by their norms, for the raw cosine),
-    mem_emb [M, D] (the addresser's memory half W_m of eq. 10 on every key), values [M, F],
-    valid [M]."""
-    unit_keys: jax.Array
-    mem_emb: jax.Array
-    values: jax.Array
-    valid: jax.Array
-
-
-class Prediction(NamedTuple):
-    """traj: [B, K, T_pred, 2] world coordinates; intentions: [B, K, 2] world; probs: [B, K]."""
-    traj: jax.Array
-    intentions: jax.Array
-    probs: jax.Array
 
 
 @functools.lru_cache(maxsize=None)

@@ -18,8 +18,8 @@ import jax
 import numpy as np
 
 from dpiu_jax import compile_cache as _cache
-from dpiu_jax import model
 from dpiu_jax.batch import Batch
+from dpiu_jax.memory import ReadyBank
 
 BUCKETS = (1, 8, 64, 512)
 
@@ -80,7 +80,7 @@ class Predictor:
         # once, not every call: on the device, the bank's query-independent work done
         self.params = jax.device_put(params)
         self.banks = jax.device_put(tuple(banks))
-        if not isinstance(self.banks[0], model.ReadyBank):
+        if not isinstance(self.banks[0], ReadyBank):
             from dpiu_jax.evaluation import ready_banks
             self.banks = ready_banks(self.params, self.banks, cfg)
         self.traces: collections.Counter = collections.Counter()
@@ -94,6 +94,7 @@ class Predictor:
         if fn is None:
             def predict(params, banks, batch, key):
                 self.traces[(b, k)] += 1
+                from dpiu_jax import model   # flax: only when tracing, not for a cached program
                 return model.predict(params, banks, batch, key, cfg=self.cfg, k=k)
             fn = self._programs[(b, k)] = _cache.program(
                 "predict", predict, params, banks, batch, key, static=(self.cfg, k))
