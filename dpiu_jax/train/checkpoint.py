@@ -82,8 +82,12 @@ class Manager:
 
     def __init__(self, directory: str | Path, max_to_keep: int = 2):
         self.directory = Path(directory).absolute()
+        # Synchronous saves: every save is waited for anyway, and orbax's asynchronous commit
+        # threads give up after a wall-clock timeout (1200 s), which a process suspended in
+        # the middle of a save (SIGSTOP, a laptop's sleep) exceeds, killing the training.
         self._mngr = ocp.CheckpointManager(
-            self.directory, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True))
+            self.directory, options=ocp.CheckpointManagerOptions(
+                max_to_keep=max_to_keep, create=True, enable_async_checkpointing=False))
 
     def latest(self) -> int | None:
         return self._mngr.latest_step()
