@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.name for p in (ROOT / "checkpoints").iterdir() if p.is_dir())
 
 
-# Issue 13: a shipped model directory stays under 10 MB. eth and hotel still ship their 17 MB
-# short-schedule models until their long-schedule retrains replace them (committed once).
+# Issue 13: a shipped model directory stays under 10 MB. hotel still ships its 17 MB
+# short-schedule model until its long-schedule retrain replaces it (committed once).
 MAX_MB = 10.0
-OVER_LIMIT_PENDING_RETRAIN = {"eth", "hotel"}
+OVER_LIMIT_PENDING_RETRAIN = {"hotel"}
 
 
 def _mb(path: Path) -> float:
