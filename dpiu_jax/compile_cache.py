@@ -28,6 +28,8 @@ import hashlib
 import os
 from pathlib import Path
 
+from dpiu_jax.model_files import files, model_dir
+
 MIN_COMPILE_SECONDS = 0.5
 _OFF = {"0", "off", "false", "no"}
 
@@ -161,11 +163,10 @@ def _model_key(path) -> tuple[str, str]:
     damaged one included, changes the second."""
     import jax
 
-    d = Path(path)
-    d = (d / "model" if (d / "model").is_dir() else d).resolve()   # as checkpoint.model_dir
+    d = model_dir(path).resolve()
     h = hashlib.sha256(repr((jax.__version__, _jaxlib_version(), jax.default_backend(),
                              source_digest())).encode())
-    for f in sorted(p for p in d.rglob("*") if p.is_file()):
+    for f in files(d):
         st = f.stat()
         h.update(f"{f.relative_to(d)}|{st.st_size}|{st.st_mtime_ns}\n".encode())
     return hashlib.sha256(str(d).encode()).hexdigest()[:16], h.hexdigest()[:32]

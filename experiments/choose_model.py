@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dpiu_jax import config as config_lib  # noqa: E402
 from dpiu_jax.data import load_split  # noqa: E402
 from dpiu_jax.evaluation import evaluate_model, load_checkpoint  # noqa: E402
-from dpiu_jax.train.checkpoint import model_dir  # noqa: E402
+from dpiu_jax.model_files import size_mb  # noqa: E402
 
 METRICS = ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")
 
@@ -67,7 +67,7 @@ def main():
     samples = None
     for text in args.candidate:
         name, path, overrides = parse_candidate(text)
-        mb = sum(f.stat().st_size for f in model_dir(path).rglob("*") if f.is_file()) / 2 ** 20
+        mb = size_mb(path)
         prev = old["candidates"].get(name)
         if (prev and old.get("seeds") == seeds and old.get("dataset") == args.dataset and
                 (prev["checkpoint"], prev["overrides"], prev["mb"]) == (path, overrides, mb)):

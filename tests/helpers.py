@@ -29,3 +29,18 @@ def random_batch(rng: np.random.Generator, b=5, n=4, t_obs=8, t_pred=12, n_valid
     return Batch(obs=traj[:, :t_obs].astype(np.float32), fut=traj[:, t_obs:].astype(np.float32),
                  nbr=nbr.astype(np.float32), nbr_mask=mask, mask=np.ones((b,), bool),
                  agent_type=np.zeros((b,), np.int32))
+
+
+def largest_data_file(checkpoint_dir: Path) -> Path:
+    """The largest array data file (orbax's `.../d/<hash>`) of a checkpoint directory."""
+    return max((p for p in Path(checkpoint_dir).rglob("*") if p.is_file() and p.parent.name == "d"),
+               key=lambda p: p.stat().st_size)
+
+
+def xor_middle(path: Path, n: int = 300) -> None:
+    """Damage a file as a bad disk or copy would: XOR `n` bytes in its middle with 0x5A."""
+    raw = bytearray(Path(path).read_bytes())
+    mid = len(raw) // 2
+    for i in range(mid, mid + n):
+        raw[i] ^= 0x5A
+    Path(path).write_bytes(bytes(raw))

@@ -14,7 +14,7 @@ import jax
 import numpy as np
 import pytest
 
-from helpers import random_batch, tiny_config
+from helpers import largest_data_file, random_batch, tiny_config, xor_middle
 from dpiu_jax import compile_cache, memory, model
 from dpiu_jax.predictor import BUCKETS, Predictor, select_neighbours
 
@@ -218,14 +218,6 @@ def test_programs_are_traced_once_per_machine_and_give_the_same_bits(program_cac
     assert not list(program_cache.glob(".*tmp"))                  # nothing half-written left
 
 
-def _xor_middle(path: Path, n: int = 300) -> None:
-    raw = bytearray(path.read_bytes())
-    mid = len(raw) // 2
-    for i in range(mid, mid + n):
-        raw[i] ^= 0x5A
-    path.write_bytes(bytes(raw))
-
-
 def test_prepared_models_are_read_back_bit_for_bit_and_never_hide_damage(program_cache, tmp_path,
                                                                          monkeypatch):
     """`compile_cache.prepared_model` (`Predictor.load`, evaluate.py): the first load writes the
@@ -257,11 +249,9 @@ def test_prepared_models_are_read_back_bit_for_bit_and_never_hide_damage(program
     with monkeypatch.context() as m:                               # read back: no checkpoint read
         m.setattr(evaluation, "load_checkpoint", lambda *a, **k: pytest.fail("restored again"))
         same(load_prepared(ckpt))
-    _xor_middle(cached)                                            # damaged cache: rebuilt
+    xor_middle(cached)                                             # damaged cache: rebuilt
     same(load_prepared(ckpt))
     assert list(models.glob("*.pkl")) == [cached] and not list(models.glob(".*tmp"))
-    data = max((p for p in ckpt.rglob("*") if p.is_file() and p.parent.name == "d"),
-               key=lambda p: p.stat().st_size)
-    _xor_middle(data)                                              # damaged checkpoint: refused
+    xor_middle(largest_data_file(ckpt))                            # damaged checkpoint: refused
     with pytest.raises(checkpoint.CheckpointError, match="is damaged"):
         load_prepared(ckpt)

@@ -14,7 +14,9 @@ import pytest
 from dpiu_jax import model
 from dpiu_jax.data import iterate_batches, load_split
 from dpiu_jax.evaluation import load_checkpoint
+from dpiu_jax.model_files import size_mb
 from dpiu_jax.train import checkpoint
+from helpers import largest_data_file, xor_middle
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.name for p in (ROOT / "checkpoints").iterdir() if p.is_dir())
@@ -26,12 +28,8 @@ MAX_MB = 10.0
 OVER_LIMIT_PENDING_RETRAIN = {"hotel"}
 
 
-def _mb(path: Path) -> float:
-    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 2**20
-
-
 def test_shipped_checkpoints_fit_the_size_limit():
-    sizes = {d: _mb(ROOT / "checkpoints" / d) for d in SHIPPED}
+    sizes = {d: size_mb(ROOT / "checkpoints" / d) for d in SHIPPED}
     too_big = {d: round(mb, 1) for d, mb in sizes.items()
                if mb > MAX_MB and d not in OVER_LIMIT_PENDING_RETRAIN}
     assert not too_big, f"over {MAX_MB} MB: {too_big}"
@@ -99,13 +97,7 @@ def test_damaged_checkpoint_is_refused(tmp_path):
     src = ROOT / "checkpoints" / "apolloscape"
     dst = tmp_path / "apolloscape"
     shutil.copytree(src, dst)
-    data_files = [p for p in dst.rglob("*") if p.is_file() and p.parent.name == "d"]
-    target = max(data_files, key=lambda p: p.stat().st_size)
-    raw = bytearray(target.read_bytes())
-    mid = len(raw) // 2
-    for i in range(mid, mid + 300):
-        raw[i] ^= 0x5A
-    target.write_bytes(bytes(raw))
+    xor_middle(largest_data_file(dst))
     with pytest.raises(checkpoint.CheckpointError) as e:
         load_checkpoint(dst)
     msg = str(e.value)

@@ -22,6 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
+from dpiu_jax.model_files import model_dir
+
 
 class CheckpointError(Exception):
     """A checkpoint that is missing, incomplete or incompatible with the code or config."""
@@ -185,12 +187,6 @@ def decode_banks(stored, store_dtype: str, like_banks):
                           f32(d["values"]) * f32(d["value_scale"])[:, None],
                           f32(d["starts"]), f32(d["dests"]), np.asarray(d["valid"], bool))
                  for d, lb in zip(stored, like_banks))
-
-
-def model_dir(path: str | Path) -> Path:
-    """Accept a workdir (holding model/) or a model directory itself."""
-    p = Path(path)
-    return p / "model" if (p / "model").is_dir() else p
 
 
 TRAINING_ONLY = ("disc",)     # parameters a model checkpoint leaves out: inference never uses them
