@@ -10,7 +10,7 @@ import pytest
 from helpers import ROOT, tiny_config
 from dpiu_jax import evaluation
 from dpiu_jax.data import load_split
-from dpiu_jax.train import checkpoint, loop
+from dpiu_jax.train import checkpoint, loop, stages
 
 
 def _leaves(tree):
@@ -82,6 +82,26 @@ def test_exported_mirror_bank_extends_the_plain_bank(trained, tmp_path):
                           cfg.memory.store_dtype)
     cfg2, _, b2, _ = evaluation.load_checkpoint(tmp_path)
     assert cfg2 == aug and b2[0].keys.shape[0] == 2 * cfg.memory.capacity
+
+
+def test_a_resumed_stage_reports_the_time_of_both_runs(monkeypatch):
+    """meta["seconds"] gains the time up to each checkpoint, so what a killed run spent in a
+    stage before its last save still counts after the resume (hand-computed clock)."""
+    from types import SimpleNamespace
+    now = {"t": 100.0}
+    monkeypatch.setattr(loop.time, "time", lambda: now["t"])
+    first = SimpleNamespace(meta={"stage": 0, "seconds": {}}, _clock=100.0)   # ae started at 100
+    now["t"] = 130.0
+    loop.Trainer._account_time(first)                     # a save at 130, then killed at 140
+    assert first.meta["seconds"] == {"ae": 30.0}
+    resumed = SimpleNamespace(meta={"stage": 0, "seconds": dict(first.meta["seconds"])},
+                              _clock=500.0)               # restored; the stage restarts at 500
+    now["t"] = 520.0
+    loop.Trainer._account_time(resumed)                   # the stage ends at 520
+    assert resumed.meta["seconds"] == {"ae": 50.0}
+    done = SimpleNamespace(meta={"stage": len(stages.STAGES), "seconds": {}}, _clock=0.0)
+    loop.Trainer._account_time(done)                      # after the last stage: nothing to add
+    assert done.meta["seconds"] == {}
 
 
 class _Stop(Exception):

@@ -167,6 +167,7 @@ class Trainer:
                      f" epoch {meta['epoch']} batch {meta['batch']} (step {meta['step']})")
         self.key = jax.random.key(cfg.train.seed)
         self._frozen = None
+        self._clock = None      # when the running stage's time was last added to meta["seconds"]
         self._jit()
 
     # ------------------------------------------------------------------ jitted functions
@@ -203,7 +204,17 @@ class Trainer:
                     self.tb.add_scalar(f"{rec['stage']}/{k}", v, self.meta["step"])
             self.tb.flush()
 
+    def _account_time(self):
+        """Add the wall time since the last call to the running stage's meta["seconds"], so a
+        checkpoint carries the time spent up to it and a resumed stage reports its whole time."""
+        now = time.time()
+        if self._clock is not None and self.meta["stage"] < len(stages.STAGES):
+            name = stages.STAGES[self.meta["stage"]]
+            self.meta["seconds"][name] = self.meta["seconds"].get(name, 0.0) + now - self._clock
+        self._clock = now
+
     def save(self):
+        self._account_time()
         # With several processes every one joins orbax's collective save (it needs all of
         # them); orbax's primary host, process 0, writes the files of replicated arrays.
         if self.mesh is not None:
@@ -219,9 +230,10 @@ class Trainer:
             if only is not None and name != only:
                 self.log(f"[stage] {name}: not run (--stage {only})")
                 break
-            t0 = time.time()
+            self._clock = time.time()
             getattr(self, f"stage_{name}")()
-            self.meta["seconds"][name] = self.meta["seconds"].get(name, 0.0) + time.time() - t0
+            self._account_time()
+            self._clock = None
             self.meta.update(stage=si + 1, epoch=0, batch=0)
             self.save()
         if self.meta["stage"] >= len(stages.STAGES):
