@@ -22,19 +22,14 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.name for p in (ROOT / "checkpoints").iterdir() if p.is_dir())
 
 
-# Issue 13: a shipped model directory stays under 10 MB. hotel still ships its 17 MB
-# short-schedule model until its long-schedule retrain replaces it (committed once).
-MAX_MB = 10.0
-OVER_LIMIT_PENDING_RETRAIN = {"hotel"}
+MAX_MB = 10.0     # issue 13: a shipped model directory stays under 10 MB
 
 
 def test_shipped_checkpoints_fit_the_size_limit():
     sizes = {d: size_mb(ROOT / "checkpoints" / d) for d in SHIPPED}
-    too_big = {d: round(mb, 1) for d, mb in sizes.items()
-               if mb > MAX_MB and d not in OVER_LIMIT_PENDING_RETRAIN}
+    too_big = {d: round(mb, 1) for d, mb in sizes.items() if mb > MAX_MB}
+    assert len(sizes) == 7, f"expected the seven shipped models, found {sorted(sizes)}"
     assert not too_big, f"over {MAX_MB} MB: {too_big}"
-    stale = {d for d in OVER_LIMIT_PENDING_RETRAIN if d in sizes and sizes[d] <= MAX_MB}
-    assert not stale, f"now within {MAX_MB} MB, drop from OVER_LIMIT_PENDING_RETRAIN: {stale}"
 
 
 def test_checksums_match_hashlib_and_see_every_change():
