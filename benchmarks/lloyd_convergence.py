@@ -71,6 +71,9 @@ def main():
         rec[tag] = {"clusterings": int(v.size),
                     "histogram_of_moving_iterations": np.bincount(v, minlength=cfg.intent.kmeans_iters + 1).tolist(),
                     "share_still_moving_at_the_last": float(np.mean(v == cfg.intent.kmeans_iters)),
+                    "mean_moving_iterations": float(v.mean()),
+                    # iterations saved by stopping each clustering on its own at its fixed point
+                    "saved_if_each_stopped_alone": float(1 - v.mean() / cfg.intent.kmeans_iters),
                     "max": int(v.max())}
         print(tag, rec[tag])
     if args.json:
