@@ -153,6 +153,9 @@ class IntentConfig:
         paper), 'kmedians' or 'facility' (aimed at the expected nearest distance, minFDE).
       selection_restarts: seeds tried by the random selections, the lowest objective kept.
       temperature: the inclination softmax of eq. 13 runs on scores / temperature.
+      legacy_kmeans: the k-means / k-medians floats of the releases before the scatter-add
+        path ([C, N] tile reductions; SDD's intent chain about 4x slower): the same results
+        up to float round-off, and bit for bit those of the tables published before it.
     """
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
@@ -179,6 +182,7 @@ class IntentConfig:
     selection: str = "kmeans"
     selection_restarts: int = 1
     temperature: float = 1.0
+    legacy_kmeans: bool = False
 
 
 @dataclasses.dataclass(frozen=True)

@@ -167,10 +167,11 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
 
     # Eq. 15-16: p-weighted k-means to K_e - 1 clusters, masses = summed inclinations.
     if cfg.selection == "kmeans" and cfg.selection_restarts == 1:
-        centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters)
+        centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters,
+                                  cfg.legacy_kmeans)
     else:
         centers, mass = select_centers(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters,
-                                       cfg.selection, cfg.selection_restarts)
+                                       cfg.selection, cfg.selection_restarts, cfg.legacy_kmeans)
     y_int = jnp.concatenate([y_max[None], centers], axis=0)                # [K_e, 2]
     log_p_int = _safe_log(jnp.concatenate([p_max[None], mass]))
 
@@ -187,7 +188,7 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
             sl = slice(off, off + seg[r])
             off += seg[r]
             c_r, _, m_r = kmeans(y_all[sl], p_item[sl], keys[1 + r], cfg.num_clusters[r],
-                                 cfg.kmeans_iters)                          # eq. 17
+                                 cfg.kmeans_iters, cfg.legacy_kmeans)        # eq. 17
             if cfg.omega_in_prior:
                 m_r = m_r * cfg.omega[r]                                     # eq. 18
             c_list.append(c_r), m_list.append(m_r)

@@ -20,10 +20,36 @@ import jax
 import jax.numpy as jnp
 
 
-def _sq_dists(points: jax.Array, centers: jax.Array) -> jax.Array:
-    """[N, 2], [C, 2] -> [N, C] squared Euclidean distances (explicit differences)."""
-    diff = points[:, None, :] - centers[None, :, :]
-    return jnp.sum(diff * diff, axis=-1)
+def nearest(points: jax.Array, centers: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Nearest centre of every point: ``argmin_c |x - c|^2`` (first index on ties; a NaN
+    distance counts as the minimum) and that squared distance.
+
+    A running minimum over the C centres (C static, unrolled): C fused element-wise passes
+    over [N] instead of an [C, N] distance tile and its reductions. The distances are the
+    floats ``dx * dx + dy * dy`` of an explicit difference.
+
+    Args:
+      points: [N, 2]; centers: [C, 2].
+    Returns:
+      assignment [N] int32, squared distance to it [N].
+    """
+    px, py = points[:, 0], points[:, 1]
+    best = a = None
+    for c in range(centers.shape[0]):
+        dx, dy = px - centers[c, 0], py - centers[c, 1]
+        d2 = dx * dx + dy * dy
+        if best is None:
+            best, a = d2, jnp.zeros(px.shape, jnp.int32)
+            continue
+        take = ~jnp.isnan(best) & (jnp.isnan(d2) | (d2 < best))
+        best, a = jnp.where(take, d2, best), jnp.where(take, jnp.int32(c), a)
+    return a, best
+
+
+def cluster_sums(assignment: jax.Array, values: jax.Array, num_clusters: int) -> jax.Array:
+    """Per-cluster sums of per-point rows, one scatter-add (O(N), not an [C, N] one-hot):
+    [N] int32, [N, F] -> [C, F]."""
+    return jnp.zeros((num_clusters, values.shape[-1]), values.dtype).at[assignment].add(values)
 
 
 def _sample_index(u: jax.Array, probs: jax.Array) -> jax.Array:
@@ -32,13 +58,14 @@ def _sample_index(u: jax.Array, probs: jax.Array) -> jax.Array:
     (the first index whose cumulative sum exceeds ``u * total`` has a positive mass)."""
     cdf = jnp.cumsum(probs)
     idx = jnp.sum(cdf <= u * cdf[-1])
-    last_pos = probs.shape[0] - 1 - jnp.argmax(probs[::-1] > 0)   # guard against rounding
-    return jnp.minimum(idx, last_pos)
+    pos = jnp.arange(probs.shape[0], dtype=jnp.int32)
+    last_pos = jnp.max(jnp.where(probs > 0, pos, -1))        # guard against rounding
+    return jnp.minimum(idx, jnp.where(last_pos < 0, probs.shape[0] - 1, last_pos))
 
 
-@functools.partial(jax.jit, static_argnames=("num_clusters",))
+@functools.partial(jax.jit, static_argnames=("num_clusters", "legacy"))
 def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
-                num_clusters: int) -> jax.Array:
+                num_clusters: int, legacy: bool = False) -> jax.Array:
     """Weighted k-means++ initialisation.
 
     The first centre is drawn with probability proportional to the weights, every further
@@ -52,6 +79,8 @@ def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
       weights: [N] float, >= 0 (0 = padding, never chosen unless all are 0).
       key: PRNG key; the result is a deterministic function of it.
       num_clusters: C, static.
+      legacy: static; True computes each D^2 as a reduction over the coordinate axis, as
+        earlier releases did (other float round-off, so an occasional other draw).
 
     Returns:
       centers: [C, 2], each one of the input points.
@@ -59,22 +88,26 @@ def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
     points = jax.lax.stop_gradient(jnp.asarray(points))
     weights = jax.lax.stop_gradient(jnp.asarray(weights, points.dtype))
     n = points.shape[0]
-    base = jnp.where(jnp.sum(weights) > 0, weights, jnp.ones((n,), points.dtype))
+    base = jnp.where(jnp.any(weights > 0), weights, jnp.ones((n,), points.dtype))
     # One uniform per centre, drawn up front (cheap to compile; no PRNG inside the loop).
     u = jax.random.uniform(key, (num_clusters,), points.dtype)
+    px, py = points[:, 0], points[:, 1]
+    if legacy:
+        sq_dist = lambda i: jnp.sum((points - points[i]) ** 2, axis=-1)
+    else:
+        sq_dist = lambda i: (px - px[i]) ** 2 + (py - py[i]) ** 2
 
     first = _sample_index(u[0], base)
     centers = jnp.zeros((num_clusters, 2), points.dtype).at[0].set(points[first])
-    min_d2 = jnp.sum((points - points[first]) ** 2, axis=-1)
+    min_d2 = sq_dist(first)
 
     def body(c, carry):
         centers, min_d2 = carry
         prob = base * min_d2
-        prob = jnp.where(jnp.sum(prob) > 0, prob, base)
+        prob = jnp.where(jnp.any(prob > 0), prob, base)
         idx = _sample_index(u[c], prob)
-        new = points[idx]
-        centers = centers.at[c].set(new)
-        min_d2 = jnp.minimum(min_d2, jnp.sum((points - new) ** 2, axis=-1))
+        centers = centers.at[c].set(points[idx])
+        min_d2 = jnp.minimum(min_d2, sq_dist(idx))
         return centers, min_d2
 
     centers, _ = jax.lax.fori_loop(1, num_clusters, body, (centers, min_d2))
@@ -90,28 +123,13 @@ def _first_argmin(d2: jax.Array, cid: jax.Array) -> jax.Array:
     return jnp.min(jnp.where(hit, cid, d2.shape[0]), axis=0)
 
 
-@functools.partial(jax.jit, static_argnames=("num_iters",))
-def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
-          num_iters: int) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """`num_iters` weighted Lloyd iterations from given centres.
-
-    One iteration: assign every point to its nearest centre (ties -> lowest index), then
-    move each centre to the weighted mean of its positive-weight points; a cluster with
-    zero total weight keeps its previous centre. After the last iteration the points are
-    assigned once more so that `assignment` and `mass` match the returned centres.
-
-    Args:
-      points: [N, 2]; weights: [N] (>= 0); init_centers: [C, 2]; num_iters: static.
-
-    Returns:
-      centers [C, 2], assignment [N] int32, mass [C] (sum of weights per cluster).
-    """
-    points = jnp.asarray(points)
-    weights = jnp.asarray(weights, points.dtype)
+def _lloyd_legacy(points, weights, init_centers, num_iters):
+    """`lloyd` as computed before the scatter-add path: distances as [C, N] tiles, the
+    cluster sums as reductions of a one-hot-weighted tile. The same centres up to the order
+    of the float additions (about 6x slower); kept bit-identical to the earlier release
+    (`IntentConfig.legacy_kmeans`)."""
     num_clusters = init_centers.shape[0]
-    # Coordinates as [N] rows and distances as [C, N] tiles: element-wise ops and reductions
-    # over the long N axis, which XLA CPU fuses far better than [N, C, 2] differences and an
-    # [N, C] one-hot matmul. The distances are the same floats as `_sq_dists`.
+    # Coordinates as [N] rows and distances as [C, N] tiles (the same floats as `nearest`).
     px, py = points[:, 0], points[:, 1]
     cid = jnp.arange(num_clusters, dtype=jnp.int32)[:, None]                 # [C, 1]
 
@@ -136,9 +154,45 @@ def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
     return centers, assignment, jnp.sum(w_in, axis=1)
 
 
-@functools.partial(jax.jit, static_argnames=("num_clusters", "num_iters"))
+@functools.partial(jax.jit, static_argnames=("num_iters", "legacy"))
+def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
+          num_iters: int, legacy: bool = False) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """`num_iters` weighted Lloyd iterations from given centres.
+
+    One iteration: assign every point to its nearest centre (ties -> lowest index), then
+    move each centre to the weighted mean of its positive-weight points; a cluster with
+    zero total weight keeps its previous centre. After the last iteration the points are
+    assigned once more so that `assignment` and `mass` match the returned centres.
+
+    Args:
+      points: [N, 2]; weights: [N] (>= 0); init_centers: [C, 2]; num_iters: static.
+      legacy: static; True runs `_lloyd_legacy`, the earlier release's exact floats.
+
+    Returns:
+      centers [C, 2], assignment [N] int32, mass [C] (sum of weights per cluster).
+    """
+    points = jnp.asarray(points)
+    weights = jnp.asarray(weights, points.dtype)
+    if legacy:
+        return _lloyd_legacy(points, weights, init_centers, num_iters)
+    num_clusters = init_centers.shape[0]
+    # The mass and the weighted coordinate sums of every cluster in one scatter-add.
+    rows = jnp.stack([weights, weights * points[:, 0], weights * points[:, 1]], axis=-1)
+
+    def body(_, centers):
+        sums = cluster_sums(nearest(points, centers)[0], rows, num_clusters)    # [C, 3]
+        mass = sums[:, 0]
+        safe = jnp.where(mass > 0, mass, 1.0)
+        return jnp.where(mass[:, None] > 0, sums[:, 1:] / safe[:, None], centers)
+
+    centers = jax.lax.fori_loop(0, num_iters, body, jnp.asarray(init_centers, points.dtype))
+    assignment = nearest(points, centers)[0]
+    return centers, assignment, cluster_sums(assignment, weights[:, None], num_clusters)[:, 0]
+
+
+@functools.partial(jax.jit, static_argnames=("num_clusters", "num_iters", "legacy"))
 def kmeans(points: jax.Array, weights: jax.Array, key: jax.Array, num_clusters: int,
-           num_iters: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+           num_iters: int, legacy: bool = False) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Weighted k-means: k-means++ init (`kmeans_init`) + `num_iters` Lloyd steps (`lloyd`).
 
     Used for eq. 15-16 (K_e - 1 clusters over the merged coarse intentions, weights = p)
@@ -152,10 +206,11 @@ def kmeans(points: jax.Array, weights: jax.Array, key: jax.Array, num_clusters: 
       key: PRNG key (only the initialisation is random).
       num_clusters: C, static.
       num_iters: Lloyd iterations, static.
+      legacy: static, see `lloyd`.
 
     Returns:
       centers: [C, 2]; assignment: [N] int32; mass: [C] = sum of the weights per cluster
       (eq. 16 when the weights are the inclinations p).
     """
-    init = kmeans_init(points, weights, key, num_clusters)
-    return lloyd(points, weights, init, num_iters)
+    init = kmeans_init(points, weights, key, num_clusters, legacy)
+    return lloyd(points, weights, init, num_iters, legacy)

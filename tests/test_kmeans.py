@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from sklearn.cluster import KMeans
 
-from dpiu_jax.kmeans import kmeans, kmeans_init, lloyd
+from dpiu_jax.kmeans import kmeans, kmeans_init, lloyd, nearest
 from dpiu_jax import intent
 
 
@@ -59,20 +59,37 @@ def test_vs_sklearn_blobs():
                                atol=1e-3)
 
 
-def test_equals_numpy_lloyd_from_same_init():
+@pytest.mark.parametrize("legacy", [False, True])
+def test_equals_numpy_lloyd_from_same_init(legacy):
     rng = np.random.default_rng(3)
     x = rng.normal(0, 5, (150, 2)).astype(np.float32)
     w = rng.uniform(0, 1, 150).astype(np.float32)
     w[rng.random(150) < 0.2] = 0.0
     key = jax.random.PRNGKey(7)
     init = np.asarray(kmeans_init(x, w, key, 6))
-    c, a, m = kmeans(x, w, key, 6, 7)
+    c, a, m = kmeans(x, w, key, 6, 7, legacy)
     rc, ra, rm = numpy_lloyd(x, w, init, 7)
     np.testing.assert_array_equal(np.asarray(a), ra)
     np.testing.assert_allclose(np.asarray(c), rc, atol=1e-4)
     np.testing.assert_allclose(np.asarray(m), rm, rtol=1e-5)
-    c2, a2, m2 = lloyd(x, w, init, 7)
+    c2, a2, m2 = lloyd(x, w, init, 7, legacy)
     np.testing.assert_array_equal(np.asarray(c2), np.asarray(c))
+
+
+def test_nearest_takes_the_first_index_on_ties_and_a_nan_as_the_minimum():
+    """Hand-built: point 0 is equally far (5) from centres 1 and 3; point 1 sits on centre 2;
+    a NaN centre 4 is the nearest of every point, as numpy's argmin has it."""
+    x = np.array([[0.0, 0.0], [7.0, 1.0]], np.float32)
+    c = np.array([[9.0, 9.0], [3.0, 4.0], [7.0, 1.0], [-4.0, 3.0]], np.float32)
+    a, d2 = nearest(jnp.asarray(x), jnp.asarray(c))
+    np.testing.assert_array_equal(np.asarray(a), [1, 2])
+    np.testing.assert_array_equal(np.asarray(d2), [25.0, 0.0])
+    c_nan = np.concatenate([c, [[np.nan, 0.0]], c[:1]]).astype(np.float32)
+    a, d2 = nearest(jnp.asarray(x), jnp.asarray(c_nan))
+    ref = ((x[:, None] - c_nan[None]) ** 2).sum(-1).argmin(1)
+    np.testing.assert_array_equal(np.asarray(a), ref)
+    np.testing.assert_array_equal(np.asarray(a), [4, 4])
+    assert np.isnan(np.asarray(d2)).all()
 
 
 def test_init_never_picks_zero_weight():

@@ -25,6 +25,34 @@ def test_weiszfeld_reaches_scipys_weighted_geometric_median():
     np.testing.assert_allclose(float(m[0]), w.sum(), rtol=1e-6)
 
 
+def numpy_weiszfeld(x, w, init, iters, eps=1e-6):
+    c, x64, w64 = np.array(init, np.float64), x.astype(np.float64), w.astype(np.float64)
+    for _ in range(iters):
+        d = np.sqrt(((x64[:, None] - c[None]) ** 2).sum(-1) + eps ** 2)
+        a = d.argmin(1)
+        for j in range(len(c)):
+            r = w64[a == j] / d[a == j, j]
+            if r.sum() > 0:
+                c[j] = (r[:, None] * x64[a == j]).sum(0) / r.sum()
+    a = ((x64[:, None] - c[None]) ** 2).sum(-1).argmin(1)
+    return c, np.array([w64[a == j].sum() for j in range(len(c))])
+
+
+@pytest.mark.parametrize("legacy", [False, True])
+def test_weiszfeld_steps_equal_numpy(legacy):
+    x, w = cloud(1)
+    w[::7] = 0.0
+    init = x[[0, 5, 30, 45]] + np.float32(0.37)           # off the points: no 1/eps weights
+    c, m = selection.weiszfeld(jnp.asarray(x), jnp.asarray(w), jnp.asarray(init), 6, legacy)
+    rc, rm = numpy_weiszfeld(x, w, init, 6)
+    np.testing.assert_allclose(np.asarray(c), rc, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(m), rm, rtol=1e-5)
+    for sq in (False, True):
+        d = np.sqrt(((x[:, None] - rc[None]) ** 2).sum(-1) + 1e-12).min(1)
+        np.testing.assert_allclose(float(selection.objective(x, w, rc.astype(np.float32), sq, legacy)),
+                                   np.sum(w * (d * d if sq else d)), rtol=1e-5)
+
+
 def numpy_greedy(x, w, k):
     d = np.linalg.norm(x[:, None] - x[None], axis=-1)
     chosen = [int(np.argmin(np.where(w > 0, d @ w, np.inf)))]
