@@ -397,7 +397,7 @@ def headline_table():
     recs, cv = load("models/*.json"), load("baselines/cv_*.json")
     short, long_ = load("models_short/*.json"), load("models_long/*.json")
     rows = ["| dataset | units | test agents | short schedule | long schedule | DPIU paper | MemoNet paper "
-            "| MemoNet's code, short budget, this machine | constant velocity, K = 1 |",
+            "| MemoNet's code, short budget, this project's Intel Xeon | constant velocity, K = 1 |",
             "|---|---|---:|---|---|---|---|---|---|"]
     pair = lambda af: f"{af[0]:.2f} / {af[1]:.2f}"
     fmt = lambda r: "{:.3f} / {:.3f}".format(*headline(r))
@@ -481,18 +481,45 @@ def profile_table():
     return "\n".join(rows)
 
 
+def _side_by_side(other_dir, other_label, missing, label="shipped, results/models/"):
+    """The headline metrics of results/<other_dir>/ beside results/models/ and the change."""
+    base, other = load("models/*.json"), load(f"{other_dir}/*.json")
+    if not other:
+        return f"(not generated yet: {missing})"
+    rows = [f"| dataset | {label}, ADE / FDE | {other_label}, ADE / FDE | change ADE / FDE |",
+            "|---|---|---|---|"]
+    for d in DATASETS:
+        if d in base and d in other:
+            a, b = headline(base[d]), headline(other[d])
+            rows.append(f"| {d} | {a[0]:.3f} / {a[1]:.3f} | {b[0]:.3f} / {b[1]:.3f} | "
+                        f"{100 * (b[0] / a[0] - 1):+.2f} % / {100 * (b[1] / a[1] - 1):+.2f} % |")
+    return "\n".join(rows)
+
+
 def py312_table():
     """The headline metrics under the newer stack (results/models_py312/, Python 3.12 with
     requirements/py312.txt) beside the shipped ones (results/models/, Python 3.11)."""
-    old, new = load("models/*.json"), load("models_py312/*.json")
-    if not new:
-        return "(not generated yet: run scripts/evaluate_py312.sh)"
-    rows = ["| dataset | Python 3.11 stack, ADE / FDE | Python 3.12 stack, ADE / FDE | change ADE / FDE |",
-            "|---|---|---|---|"]
+    return _side_by_side("models_py312", "Python 3.12 stack", "run scripts/evaluate_py312.sh",
+                         "Python 3.11 stack")
+
+
+def legacy_table():
+    """The headline metrics of the scatter-add k-means (results/models/, shipped) beside the
+    earlier release's [C, N] reductions on the same machine (results/models_legacy/,
+    `--set intent.legacy_kmeans=True`) and the earlier release's published files, measured on
+    the machine of that time (results/models_xeon/, an Intel Xeon)."""
+    base, legacy, xeon = load("models/*.json"), load("models_legacy/*.json"), load("models_xeon/*.json")
+    if not legacy:
+        return ("(not generated yet: OUT=results/models_legacy SET=intent.legacy_kmeans=True "
+                "bash scripts/evaluate_all.sh)")
+    rows = ["| dataset | earlier release, Intel Xeon, ADE / FDE | legacy k-means, this machine | "
+            "scatter-add k-means (shipped), this machine | scatter-add vs legacy, ADE / FDE |",
+            "|---|---|---|---|---|"]
     for d in DATASETS:
-        if d in old and d in new:
-            a, b = headline(old[d]), headline(new[d])
-            rows.append(f"| {d} | {a[0]:.3f} / {a[1]:.3f} | {b[0]:.3f} / {b[1]:.3f} | "
+        if d in base and d in legacy:
+            a, b = headline(legacy[d]), headline(base[d])
+            x = f"{headline(xeon[d])[0]:.3f} / {headline(xeon[d])[1]:.3f}" if d in xeon else "-"
+            rows.append(f"| {d} | {x} | {a[0]:.4f} / {a[1]:.4f} | {b[0]:.4f} / {b[1]:.4f} | "
                         f"{100 * (b[0] / a[0] - 1):+.2f} % / {100 * (b[1] / a[1] - 1):+.2f} % |")
     return "\n".join(rows)
 
@@ -567,7 +594,8 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablat
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
           "train_speed": train_speed_table, "schedule": schedule_table,
           "tune": tune_table, "headline": headline_table, "perf": perf_table,
-          "profile": profile_table, "py312": py312_table, "compact": compact_table,
+          "profile": profile_table, "py312": py312_table, "legacy_kmeans": legacy_table,
+          "compact": compact_table,
           "compact_fidelity": compact_fidelity_table, "choice": choice_table}
 
 
