@@ -54,6 +54,38 @@ def test_generator_ends_at_intention():
     np.testing.assert_array_equal(traj[..., -1, :], y)
 
 
+def _numpy_gru(p, xs, h):
+    """flax GRUCell's equations in NumPy, xs: [T, M, C] -> states [M, T, H]."""
+    p = {k: {n: np.asarray(a, np.float64) for n, a in v.items()} for k, v in p.items()}
+    sig = lambda a: 1.0 / (1.0 + np.exp(-a))
+    out = []
+    for x in xs:
+        r = sig(x @ p["ir"]["kernel"] + p["ir"]["bias"] + h @ p["hr"]["kernel"])
+        z = sig(x @ p["iz"]["kernel"] + p["iz"]["bias"] + h @ p["hz"]["kernel"])
+        n = np.tanh(x @ p["in"]["kernel"] + p["in"]["bias"] + r * (h @ p["hn"]["kernel"] + p["hn"]["bias"]))
+        h = (1.0 - z) * n + z * h
+        out.append(h)
+    return np.stack(out, 1)
+
+
+def test_gru_constant_input_matches_numpy_and_flax_rnn():
+    import flax.linen as nn
+    from dpiu_jax.nn.gan import gru_constant_input
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.normal(size=(5, 7)), jnp.float32)
+    h0 = jnp.asarray(0.5 * rng.normal(size=(5, 6)), jnp.float32)
+    steps = jnp.broadcast_to(x[:, None], (5, 4, 7))
+    rnn = nn.RNN(nn.GRUCell(6))
+    p = rnn.init(jax.random.key(1), steps, initial_carry=h0)
+    cell = jax.tree.map(lambda a: a + 0.1 * rng.normal(size=a.shape).astype(np.float32),
+                        p["params"]["cell"])            # non-zero biases too
+    got = gru_constant_input(cell, x, h0, 4)
+    np.testing.assert_allclose(got, _numpy_gru(cell, np.broadcast_to(np.asarray(x, np.float64), (4, 5, 7)),
+                                               np.asarray(h0, np.float64)), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(got, rnn.apply({"params": {"cell": cell}}, steps, initial_carry=h0),
+                               rtol=1e-6, atol=1e-7)
+
+
 def test_addresser_cosine_matches_numpy():
     a = Addresser(dim=6, hidden=(8,))
     q, m = jnp.ones((2, 6)), jnp.asarray(np.random.default_rng(0).normal(size=(2, 4, 6)), jnp.float32)

@@ -29,14 +29,35 @@ class Generator(nn.Module):
         f_traj = f_traj.reshape((-1, f_traj.shape[-1]))
         zz = z.reshape((-1, z.shape[-1]))
         h0 = jnp.tanh(nn.Dense(self.hidden, name="init")(jnp.concatenate([f_traj, zz], -1)))
-        steps = jnp.broadcast_to(f_traj[:, None], (f_traj.shape[0], self.t_pred - 1, f_traj.shape[-1]))
-        out = nn.RNN(nn.GRUCell(self.hidden))(steps, initial_carry=h0)     # [M, T-1, H]
+        cell = nn.GRUCell(self.hidden)                  # parameters only: GRUCell_0 {ir .. hn}
+        if self.is_initializing():
+            cell(h0, f_traj)
+        out = gru_constant_input(cell.variables["params"], f_traj, h0, self.t_pred - 1)  # [M, T-1, H]
         offsets = nn.Dense(2, name="out")(out)
         y = intention.reshape((-1, 2))
         frac = jnp.arange(1, self.t_pred, dtype=y.dtype) / self.t_pred
         traj = frac[None, :, None] * y[:, None] + offsets
         traj = jnp.concatenate([traj, y[:, None]], 1)
         return traj.reshape(lead + (self.t_pred, 2))
+
+
+def gru_constant_input(p, x: jax.Array, h0: jax.Array, steps: int) -> jax.Array:
+    """States of flax's `nn.RNN(nn.GRUCell(H))` fed the same input x [M, C] at each of `steps`
+    steps from h0 [M, H], on the cell's parameters p {ir, iz, in, hr, hz, hn} -> [M, steps, H].
+    The input projections (W_i x + b_i) are computed once instead of at every step; each step
+    adds them in the cell's own order, so the states are the same floats (tested)."""
+    xr = x @ p["ir"]["kernel"] + p["ir"]["bias"]
+    xz = x @ p["iz"]["kernel"] + p["iz"]["bias"]
+    xn = x @ p["in"]["kernel"] + p["in"]["bias"]
+
+    def step(h, _):
+        r = jax.nn.sigmoid(xr + h @ p["hr"]["kernel"])
+        z = jax.nn.sigmoid(xz + h @ p["hz"]["kernel"])
+        n = jnp.tanh(xn + r * (h @ p["hn"]["kernel"] + p["hn"]["bias"]))
+        h = (1.0 - z) * n + z * h
+        return h, h
+
+    return jnp.swapaxes(jax.lax.scan(step, h0, None, length=steps)[1], 0, 1)
 
 
 class Discriminator(nn.Module):
