@@ -80,7 +80,6 @@ def train_main(argv=None):
         from dpiu_jax.train import parallel
         # before any other JAX operation
         parallel.initialize_distributed(args.coordinator, args.num_processes, args.process_id)
-        import ast
 
         from dpiu_jax import config as config_lib
         from dpiu_jax.train.loop import train_and_evaluate
@@ -88,13 +87,7 @@ def train_main(argv=None):
         cfg = load_config(args.config or args.dataset)
         if cfg.data.dataset != args.dataset and args.config is None:
             raise ValueError(f"config for {args.dataset} names dataset {cfg.data.dataset}")
-        overrides = {}
-        for kv in args.set:
-            k, _, v = kv.partition("=")
-            try:
-                overrides[k] = ast.literal_eval(v)
-            except (ValueError, SyntaxError):
-                overrides[k] = v
+        overrides = config_lib.parse_overrides(args.set)
         if args.seed is not None:
             overrides["train.seed"] = args.seed
         if overrides:
@@ -125,7 +118,6 @@ def evaluate_main(argv=None):
     args = ap.parse_args(argv)
     with clear_errors():
         compile_cache.enable()
-        import ast
 
         from dpiu_jax import config as config_lib
         from dpiu_jax import evaluation
@@ -149,12 +141,7 @@ def evaluate_main(argv=None):
                     f"{' --dataset ' + args.dataset if args.dataset else ''}` or pass "
                     "--checkpoint checkpoints/<dataset> (shipped models)")
             cfg, params, banks, meta = load_prepared(ckpt)
-            overrides = {}
-            for kv in args.set:
-                k, _, v = kv.partition("=")
-                overrides[k] = ast.literal_eval(v)
-            if overrides:
-                cfg = config_lib.replace(cfg, **overrides)
+            cfg = config_lib.replace(cfg, **config_lib.parse_overrides(args.set))
             dataset = cfg.data.dataset
             if args.dataset and args.dataset != dataset:
                 raise ValueError(f"{ckpt} was trained on {dataset}, not {args.dataset}")

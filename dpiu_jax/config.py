@@ -6,9 +6,10 @@ arguments. `to_dict` / `from_dict` give the JSON form written into every checkpo
 """
 from __future__ import annotations
 
+import ast
 import dataclasses
 import json
-from typing import Any
+from typing import Any, Iterable
 
 
 @dataclasses.dataclass(frozen=True)
@@ -262,15 +263,42 @@ def from_dict(d: dict, cls: type = Config) -> Any:
 
 
 def replace(cfg: Any, **updates: Any) -> Any:
-    """`dataclasses.replace` with dotted keys: replace(cfg, **{'train.seed': 3})."""
+    """`dataclasses.replace` with dotted keys: replace(cfg, **{'train.seed': 3}). An unknown
+    field, or a string for a field that holds no string, raises ValueError naming the key."""
     nested: dict[str, dict] = {}
     flat = {}
+    names = {f.name for f in dataclasses.fields(cfg)}
+    where = type(cfg).__name__
     for k, v in updates.items():
         head, _, rest = k.partition(".")
+        if head not in names:
+            raise ValueError(f"{where} has no field {head!r} (fields: {', '.join(sorted(names))})")
         if rest:
             nested.setdefault(head, {})[rest] = v
-        else:
-            flat[k] = v
+            continue
+        old = getattr(cfg, head)
+        if isinstance(v, str) and old is not None and not isinstance(old, str):
+            raise ValueError(f"{where}.{head} holds {type(old).__name__} values "
+                             f"(now {old!r}), not the string {v!r}")
+        flat[k] = v
     for head, sub in nested.items():
         flat[head] = replace(getattr(cfg, head), **sub)
     return dataclasses.replace(cfg, **flat)
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """Command-line overrides ['train.seed=3', "intent.selection='facility'"] -> {dotted key:
+    value} for `replace`. Values are Python literals (`ast.literal_eval`); one that is not a
+    literal (a bare word such as cosine) is kept as a string, which `replace` accepts only for
+    a string field. An item without '=' or with an empty key raises ValueError."""
+    out: dict[str, Any] = {}
+    for item in items:
+        k, sep, v = item.partition("=")
+        k, v = k.strip(), v.strip()
+        if not sep or not k:
+            raise ValueError(f"override {item!r}: expected KEY=VALUE, e.g. train.seed=3")
+        try:
+            out[k] = ast.literal_eval(v)
+        except (ValueError, SyntaxError):
+            out[k] = v
+    return out

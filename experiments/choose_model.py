@@ -16,7 +16,6 @@ repeating them, e.g. to add a candidate.
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import statistics
 import sys
@@ -36,10 +35,7 @@ def parse_candidate(text: str):
     """'name=path[@key=value,key=value]' -> (name, path, overrides)."""
     name, _, rest = text.partition("=")
     path, _, sets = rest.partition("@")
-    overrides = {}
-    for kv in filter(None, sets.split(",")):
-        k, _, v = kv.partition("=")
-        overrides[k] = ast.literal_eval(v)
+    overrides = config_lib.parse_overrides(filter(None, sets.split(",")))
     if not name or not path:
         raise SystemExit(f"--candidate {text!r}: expected name=path[@key=value,...]")
     return name, path, overrides

@@ -10,7 +10,6 @@ One JSON line per run goes to stdout and to --out.
       --variant "intent.num_retrieved=(60, 90, 120);intent.prefilter=(200, 225, 300)" --out results/explore/sdd.jsonl
 """
 import argparse
-import ast
 import json
 import sys
 from pathlib import Path
@@ -90,11 +89,7 @@ def main():
     (orc,) = loop.map_rows(val, 512, lambda b, i: oracle(banks, b))
     emit(dict(capacity=caps[-1], oracle_min_over_all_coarse_intentions=float(orc.mean())))
     for v in args.variant:
-        overrides = {}
-        for kv in v.split(";"):
-            k, _, val_ = kv.partition("=")
-            overrides[k.strip()] = ast.literal_eval(val_)
-        run(banks, caps[-1], overrides)
+        run(banks, caps[-1], config_lib.parse_overrides(v.split(";")))
     out.close()
 
 

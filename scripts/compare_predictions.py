@@ -8,7 +8,6 @@ Prints the metrics and, with --compare, whether trajectories, intentions and pro
 bit-identical (else the largest difference and how many agents differ).
 """
 import argparse
-import ast
 import sys
 from pathlib import Path
 
@@ -37,8 +36,7 @@ def main():
         compile_cache.enable(args.cache)
     cfg, params, banks, _ = load_checkpoint(f"checkpoints/{args.dataset}")
     if args.set:
-        cfg = config_lib.replace(cfg, **{k: ast.literal_eval(v) for k, _, v in
-                                         (kv.partition("=") for kv in args.set)})
+        cfg = config_lib.replace(cfg, **config_lib.parse_overrides(args.set))
     samples = load_split(args.dataset, "test", args.data_root, cfg.data)
     (traj, ints, probs), sec = predict_split(cfg, params, banks, samples, 20)
     print(args.dataset, f"{sec:.2f} s", scores(traj, samples.fut, 20))

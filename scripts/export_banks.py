@@ -14,7 +14,6 @@ memory settings change, the banks are rebuilt from the training samples by
       --set "intent.selection='facility'" --set intent.temperature=2.0   # metadata only
 """
 import argparse
-import ast
 import sys
 from pathlib import Path
 
@@ -40,13 +39,11 @@ def main():
         from dpiu_jax import evaluation
         from dpiu_jax.train import checkpoint, loop
 
-        overrides = {}
-        for kv in args.set:
-            k, _, v = kv.partition("=")
+        overrides = config_lib.parse_overrides(args.set)
+        for k in overrides:
             if not k.startswith(("memory.export_", "memory.store_dtype", "intent.")):
-                raise ValueError(f"--set {kv}: only memory.export_*, memory.store_dtype and "
+                raise ValueError(f"--set {k}: only memory.export_*, memory.store_dtype and "
                                  "intent.* settings can change without retraining")
-            overrides[k] = ast.literal_eval(v)
         if args.dataset:
             import configs
             ref = configs.load(args.dataset)

@@ -120,3 +120,21 @@ def test_addresser_scores_match_a_numpy_cosine_on_both_paths(batch):
     want = (eq[:, None] * rows).sum(-1) / (np.linalg.norm(eq, axis=-1)[:, None]
                                            * np.linalg.norm(rows, axis=-1))
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
+
+
+def test_overrides_parse_literals_and_refuse_typos():
+    cfg = tiny_config()
+    ov = config_lib.parse_overrides(["train.seed=3", "intent.selection='facility'",
+                                     "train.lr_schedule=linear", "intent.omega=(8.0, 7.0, 6.0)",
+                                     " intent.use_prior = False"])
+    assert ov == {"train.seed": 3, "intent.selection": "facility", "train.lr_schedule": "linear",
+                  "intent.omega": (8.0, 7.0, 6.0), "intent.use_prior": False}
+    new = config_lib.replace(cfg, **ov)
+    assert (new.train.seed, new.intent.selection, new.intent.use_prior) == (3, "facility", False)
+    assert new.model == cfg.model
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        config_lib.parse_overrides(["train.seed"])
+    with pytest.raises(ValueError, match="no field 'sed'"):
+        config_lib.replace(cfg, **config_lib.parse_overrides(["train.sed=3"]))
+    with pytest.raises(ValueError, match="use_prior holds bool"):     # a typo is not a string
+        config_lib.replace(cfg, **config_lib.parse_overrides(["intent.use_prior=Flase"]))
