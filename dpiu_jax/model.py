@@ -76,14 +76,17 @@ def address(addr: Addresser, p, q: jax.Array, bank_keys: jax.Array, cand: jax.Ar
     The memory half W_m does not depend on the query, so it is applied to whichever is
     smaller (a static choice from the shapes): the whole bank [M, D] once, then gathered
     (training and batched evaluation, B x P > M), or only the B x P candidate rows (small
-    batches, e.g. batch-1 latency). Both give the same scores; -1 candidates read row 0."""
+    batches, e.g. batch-1 latency). Both give the same scores up to float round-off; -1
+    candidates read row 0. On the whole-bank path the bank rows are normalised before the
+    gather and the cosine is one contraction, so the gradient (the addresser's training
+    step) does not pass through a norm of every one of the B x P gathered rows."""
     eq = addr.apply(p, q, method=Addresser.embed_query)                         # [B, D]
     rows = jnp.maximum(cand, 0)
     if cand.size < bank_keys.shape[0]:
         em = addr.apply(p, bank_keys[rows], method=Addresser.embed_memory)      # [B, P, D]
-    else:
-        em = addr.apply(p, bank_keys, method=Addresser.embed_memory)[rows]      # [M, D] -> [B, P, D]
-    return cosine(eq[:, None], em)
+        return cosine(eq[:, None], em)
+    em = addr.apply(p, bank_keys, method=Addresser.embed_memory)                # [M, D]
+    return jnp.einsum("bd,bpd->bp", memory.unit(eq), memory.unit(em)[rows])     # [B, P]
 
 
 def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, ...]:
