@@ -13,25 +13,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 B, N, F, C = 256, 8, 32, 16
-
-
-def _time(fn, *args, calls=20):
-    import jax
-    jax.block_until_ready(fn(*args))
-    ts = []
-    for _ in range(calls):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(ts)
 
 
 def main(argv=None):
@@ -41,6 +28,8 @@ def main(argv=None):
     import flax.linen as nn
     import jax
     import jax.numpy as jnp
+
+    from dpiu_jax.bench import median_ms
 
     from dpiu_jax.nn import encoders as E
     from dpiu_jax.nn.intention import IntentionNet
@@ -59,16 +48,16 @@ def main(argv=None):
                           ("fused_packed_0.25_pairs_0.125",
                            E.SocialEncoder(F, C, 1, fused=True, nbr_fraction=0.25, pair_fraction=0.125))):
             g = jax.jit(jax.grad(lambda p, m=mod: (m.apply(p, past, nbr, mask) ** 2).sum()))
-            row[f"social_{name}_ms"] = _time(g, p)
+            row[f"social_{name}_ms"] = median_ms(g, p)
         gru = nn.RNN(nn.GRUCell(F), return_carry=True)
         x = jax.random.normal(key, (B * (N + 1), t, C))
         gp = {"params": {"cell": p["params"]["node_encoder"]["GRUCell_0"]}}
-        row["node_gru_all_nodes_ms"] = _time(jax.jit(jax.grad(lambda gp: (gru.apply(gp, x)[0] ** 2).sum())), gp)
+        row["node_gru_all_nodes_ms"] = median_ms(jax.jit(jax.grad(lambda gp: (gru.apply(gp, x)[0] ** 2).sum())), gp)
         orig = E.st_encode
         E.st_encode = lambda pp, x, c: x[..., 0, :1] * jnp.ones((F,))
         try:
             g = jax.jit(jax.grad(lambda p: (E.social_encode(p["params"], past, nbr, mask, C, 1) ** 2).sum()))
-            row["social_fused_messages_only_ms"] = _time(g, p)
+            row["social_fused_messages_only_ms"] = median_ms(g, p)
         finally:
             E.st_encode = orig
         # the whole autoencoder loss of this window (SDD's encoder settings), then without its
@@ -81,11 +70,11 @@ def main(argv=None):
         def ae_loss(pn):
             dest, recon, _, _ = net.apply(pn, past, nbr, mask, fut)
             return (dest ** 2).sum() + (recon ** 2).sum()
-        row["autoencoder_loss_ms"] = _time(jax.jit(jax.grad(ae_loss)), pn)
+        row["autoencoder_loss_ms"] = median_ms(jax.jit(jax.grad(ae_loss)), pn)
         orig = E.social_encode
         E.social_encode = lambda pp, past, *a: jnp.zeros((past.shape[0], F))
         try:
-            row["autoencoder_loss_without_social_ms"] = _time(jax.jit(jax.grad(ae_loss)), pn)
+            row["autoencoder_loss_without_social_ms"] = median_ms(jax.jit(jax.grad(ae_loss)), pn)
         finally:
             E.social_encode = orig
         out[f"window_{t}"] = row

@@ -60,6 +60,11 @@ def _times(fn, args, calls: int, warmup: int = 1) -> list[float]:
     return out
 
 
+def median_ms(fn, *args, calls: int = 20) -> float:
+    """Median milliseconds of `calls` synchronised calls of fn(*args) after one warm-up call."""
+    return 1e3 * _pct(_times(fn, args, calls), 50)
+
+
 def _pct(xs, q):
     import numpy as np
     return float(np.percentile(np.asarray(xs), q))

@@ -299,24 +299,57 @@ def selection_table():
     return "\n".join(rows)
 
 def train_speed_table():
-    """Training samples/s per stage, old and new code back to back
-    (benchmarks/train_speed.py -> results/train_speed/sdd.json), with the issue's figures."""
-    p = Path("results/train_speed/sdd.json")
+    """Training samples/s per stage, the code before issue 15 and this code back to back on this
+    round's AMD machine (benchmarks/train_speed.py -> results/train_speed/sdd_amd.json), beside
+    the speed-up the same script measured on the earlier Intel machine (results/train_speed/sdd.json,
+    the code of 5e08b6d)."""
+    p, pi = Path("results/train_speed/sdd_amd.json"), Path("results/train_speed/sdd.json")
     if not p.exists():
         return "(not generated yet: run benchmarks/train_speed.py)"
     r = json.loads(p.read_text())
-    med, issue = r["median_samples_per_second"], {"ae": 1158, "addr_warm": 1001, "addr": 539, "gan": 3213}
+    intel = json.loads(pi.read_text())["speedup"] if pi.exists() else {}
+    med = r["median_samples_per_second"]
     bs = {k: v.get("batch_size") for k, v in r["runs"]["new"][0].items()}
-    rows = ["| stage (SDD) | code before issue 15 (samples/s) | this code (samples/s) | speed-up | issue 15's figure | this code / issue's figure | target (3x back to back) |",
-            "|---|---:|---:|---:|---:|---:|---:|"]
+    rows = ["| stage (SDD) | before issue 15, AMD (samples/s) | this code, AMD (samples/s) | speed-up, AMD | "
+            "speed-up, Intel (5e08b6d) | target (3x back to back) |",
+            "|---|---:|---:|---:|---:|---:|"]
     for k in ("ae", "addr_warm", "addr", "gan"):
         if k in med["old"] and k in med["new"]:
+            iv = f"{intel[k]:.2f}x" if k in intel else "-"
             rows.append(f"| {k} (batch {bs.get(k)} now, 256 before) | {med['old'][k]:.0f} | {med['new'][k]:.0f} | "
-                        f"{r['speedup'][k]:.2f}x | {issue[k]} | {med['new'][k] / issue[k]:.2f}x | {3 * med['old'][k]:.0f} |")
+                        f"{r['speedup'][k]:.2f}x | {iv} | {3 * med['old'][k]:.0f} |")
     if "frozen_features" in med["new"]:
         rows.append(f"| queries + candidates of the frozen encoders, once per stage | - | "
-                    f"{med['new']['frozen_features']:.0f} | | | | |")
+                    f"{med['new']['frozen_features']:.0f} | | | |")
     return "\n".join(rows)
+
+
+def recurrent_table():
+    """Forward + backward ms of one GRU at the training shapes in six formulations, and the
+    generator's GRU before / after its input projections were hoisted
+    (benchmarks/profile_recurrent.py -> results/profile/recurrent.json)."""
+    p = Path("results/profile/recurrent.json")
+    if not p.exists():
+        return "(not generated yet: run benchmarks/profile_recurrent.py)"
+    r = json.loads(p.read_text())
+    v = r["gru_variants_ms"]
+    forms = list(next(iter(v.values())))
+    rows = ["| GRU (rows x steps, input -> hidden), forward + backward (ms) | " + " | ".join(f.replace("_", " ") for f in forms) + " |",
+            "|---|" + "---:|" * len(forms)]
+    for name, row in v.items():
+        what, shape, width = name.rsplit("_", 2)              # node_encoder, 2304x8, 16to32
+        label = f"{what.replace('_', ' ')} [{shape.replace('x', ' x ')}], {width.replace('to', ' -> ')}"
+        rows.append(f"| {label} | " + " | ".join(f"{row[f]:.1f}" for f in forms) + " |")
+    g = r["generator_ms"]
+    rows += ["", "| generator GRU (ms) | nn.RNN over the broadcast input (before) | gru_constant_input (now) | same floats |",
+             "|---|---:|---:|---|"]
+    for name, row in g.items():
+        rows.append(f"| {name.replace('_', ' ')} | {row['nn_rnn_broadcast']:.1f} | {row['gru_constant_input']:.1f} | {row['same_floats']} |")
+    st = r["gan_step_ms"]
+    rows += ["", "| cGAN step piece, batch 256 (ms) | now |", "|---|---:|"]
+    rows += [f"| {k.replace('_', ' ')} | {val:.1f} |" for k, val in st.items()]
+    return "\n".join(rows)
+
 
 def schedule_table():
     """Short against long schedule per trained dataset: epochs run (configured), best validation
@@ -592,7 +625,7 @@ def choice_table():
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
-          "train_speed": train_speed_table, "schedule": schedule_table,
+          "train_speed": train_speed_table, "recurrent": recurrent_table, "schedule": schedule_table,
           "tune": tune_table, "headline": headline_table, "perf": perf_table,
           "profile": profile_table, "py312": py312_table, "legacy_kmeans": legacy_table,
           "compact": compact_table,
