@@ -34,10 +34,10 @@ class Bank(NamedTuple):
 class ReadyBank(NamedTuple):
     """One scale's bank with its query-independent work done once (`model.prepare_banks`), for
     inference: unit_keys [M, 2F] (the keys divided by their norms, for the raw cosine),
-    mem_emb [M, D] (the addresser's memory half W_m of eq. 10 on every key), values [M, F],
-    valid [M]."""
+    unit_mem_emb [M, D] (the addresser's memory half W_m of eq. 10 on every key, divided by
+    its norm: the memory side of the addresser's cosine), values [M, F], valid [M]."""
     unit_keys: jax.Array
-    mem_emb: jax.Array
+    unit_mem_emb: jax.Array
     values: jax.Array
     valid: jax.Array
 

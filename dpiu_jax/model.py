@@ -70,23 +70,33 @@ def encode(params: dict, inputs: Inputs, cfg: Config) -> tuple[jax.Array, ...]:
                  for net, p in zip(mods.ae, params["ae"]))
 
 
-def address(addr: Addresser, p, q: jax.Array, bank_keys: jax.Array, cand: jax.Array) -> jax.Array:
+def address(addr: Addresser, p, q: jax.Array, bank_keys: jax.Array, cand: jax.Array, *,
+            contract: bool = False) -> jax.Array:
     """Addresser scores (eq. 10) of queries q [B, D] against bank items cand [B, P].
 
     The memory half W_m does not depend on the query, so it is applied to whichever is
-    smaller (a static choice from the shapes): the whole bank [M, D] once, then gathered
-    (training and batched evaluation, B x P > M), or only the B x P candidate rows (small
-    batches, e.g. batch-1 latency). Both give the same scores up to float round-off; -1
-    candidates read row 0. On the whole-bank path the bank rows are normalised before the
-    gather and the cosine is one contraction, so the gradient (the addresser's training
-    step) does not pass through a norm of every one of the B x P gathered rows."""
+    smaller (a static choice from the shapes): the whole bank [M, D] once, normalised, then
+    gathered (training and batched evaluation, B x P > M), or only the B x P candidate rows
+    (small batches, e.g. batch-1 latency). Both give the same scores up to float round-off;
+    -1 candidates read row 0. On the whole-bank path the scores are the same floats as with
+    `ReadyBank`s; `contract=True` (the addresser's training step) takes the cosine as one
+    contraction instead, equal up to round-off, whose gradient is about half as costly."""
     eq = addr.apply(p, q, method=Addresser.embed_query)                         # [B, D]
     rows = jnp.maximum(cand, 0)
     if cand.size < bank_keys.shape[0]:
         em = addr.apply(p, bank_keys[rows], method=Addresser.embed_memory)      # [B, P, D]
         return cosine(eq[:, None], em)
-    em = addr.apply(p, bank_keys, method=Addresser.embed_memory)                # [M, D]
-    return jnp.einsum("bd,bpd->bp", memory.unit(eq), memory.unit(em)[rows])     # [B, P]
+    em = memory.unit(addr.apply(p, bank_keys, method=Addresser.embed_memory))   # [M, D]
+    return unit_cosine(memory.unit(eq), em[rows], contract)
+
+
+def unit_cosine(eq: jax.Array, em: jax.Array, contract: bool = False) -> jax.Array:
+    """Cosine of unit rows eq [B, D] with unit rows em [B, P, D] -> [B, P]: a product and a
+    sum over D (the same floats as `nn.cosine` of the rows before their normalisation), or with
+    `contract` one einsum (equal up to round-off)."""
+    if contract:
+        return jnp.einsum("bd,bpd->bp", eq, em)
+    return (eq[:, None] * em).sum(-1)
 
 
 def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, ...]:
@@ -96,7 +106,8 @@ def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, .
     predictions are bit-identical either way)."""
     mods = modules(cfg)
     return tuple(ReadyBank(memory.unit(b.keys),
-                           a.apply(p, b.keys, method=Addresser.embed_memory), b.values, b.valid)
+                           memory.unit(a.apply(p, b.keys, method=Addresser.embed_memory)),
+                           b.values, b.valid)
                  for a, p, b in zip(mods.addr, params["addr"], banks))
 
 
@@ -116,7 +127,7 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
             _, cand = memory.retrieve(q, bank.unit_keys, bank.valid, ic.prefilter[r],
                                       unit_keys=True)                            # [B, P]
             eq = addr.apply(params["addr"][r], q, method=Addresser.embed_query)  # [B, D]
-            s = cosine(eq[:, None], bank.mem_emb[jnp.maximum(cand, 0)])          # [B, P]
+            s = unit_cosine(memory.unit(eq), bank.unit_mem_emb[jnp.maximum(cand, 0)])
         else:
             _, cand = memory.retrieve(q, bank.keys, bank.valid, ic.prefilter[r])  # [B, P]
             s = address(addr, params["addr"][r], q, bank.keys, cand)              # [B, P]

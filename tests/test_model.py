@@ -120,6 +120,26 @@ def test_addresser_scores_match_a_numpy_cosine_on_both_paths(batch):
     want = (eq[:, None] * rows).sum(-1) / (np.linalg.norm(eq, axis=-1)[:, None]
                                            * np.linalg.norm(rows, axis=-1))
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
+    fast = np.asarray(model.address(addr, p, q, keys, cand, contract=True))   # training's form
+    np.testing.assert_allclose(fast, want, rtol=1e-5, atol=1e-5)
+
+
+def test_ready_banks_give_the_same_floats_as_raw_banks():
+    """`prepare_banks` only moves query-independent work out of the call: the coarse
+    intentions and their scores are bit-identical to those from the raw banks (here on the
+    whole-bank addressing path, B x P > M)."""
+    from dpiu_jax.transforms import normalize
+    cfg = tiny_config()
+    params = model.init_params(jax.random.key(0), cfg)
+    banks = _random_banks(cfg, jax.random.key(1))
+    b = random_batch(np.random.default_rng(1), b=40, n=cfg.data.max_neighbors)
+    inputs, _ = normalize(b, cfg.data)
+    assert 40 * cfg.intent.prefilter[0] >= cfg.memory.capacity
+    fn = jax.jit(model.coarse_intentions, static_argnames="cfg")
+    raw = fn(params, banks, inputs, cfg=cfg)
+    ready = fn(params, model.prepare_banks(params, banks, cfg), inputs, cfg=cfg)
+    for x, y in zip(jax.tree.leaves(raw[:2]), jax.tree.leaves(ready[:2])):
+        np.testing.assert_array_equal(x, y)
 
 
 def test_overrides_parse_literals_and_refuse_typos():

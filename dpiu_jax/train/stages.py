@@ -130,7 +130,7 @@ def addr_loss(addr_params, banks, frozen: Frozen, fut, mask, cfg: Config, warm: 
             em = (em * bank.valid).sum() / jnp.maximum(bank.valid.sum(), 1)
             total = total + masked_mean(eq, mask) + em
         else:
-            s = model.address(a, p, q, bank.keys, cand)                     # [B, P]
+            s = model.address(a, p, q, bank.keys, cand, contract=True)      # [B, P]
             d = jnp.linalg.norm(bank.dests[cand] - fut[:, None, -1], axis=-1)
             label = jnp.maximum(0.0, (thr - d) / thr)
             m = (d <= thr) & (cand >= 0) & bank.valid[cand] & mask[:, None]
