@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,7 +23,11 @@ def clear_errors():
         yield
     except (DataError, CheckpointError, FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+        # os._exit: the error is said; orbax's and tensorstore's threads, torn down by a normal
+        # exit, would print tracebacks under it ("Event loop is closed")
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(2)
     except KeyboardInterrupt:
         print("interrupted; run the same command again to resume from the last checkpoint",
               file=sys.stderr)
@@ -107,12 +112,16 @@ def evaluate_main(argv=None):
     ap.add_argument("--data-root", help="folder with eth_ucy/, sdd/, apolloscape/ (default $DPIU_DATA or ./data)")
     ap.add_argument("--split", default="test", choices=["train", "val", "test"])
     ap.add_argument("--k", type=int, nargs="+", default=[20], help="one or more K")
-    ap.add_argument("--checkpoint", help="model dir or training workdir (default runs/<dataset>)")
+    ap.add_argument("--checkpoint", help="a shipped model's name (eth, hotel, univ, zara1, zara2, sdd, "
+                    "apolloscape), a model dir or a training workdir (default runs/<dataset>)")
     ap.add_argument("--baseline", choices=["constant-velocity"])
     ap.add_argument("--json", help="write the results here")
     ap.add_argument("--plot", type=int, default=0, metavar="N", help="write PNGs of N scenes")
     ap.add_argument("--plot-dir", default="results/plots")
     ap.add_argument("--seed", type=int, help="evaluation key (default: the config's eval_seed)")
+    ap.add_argument("--no-calibration", action="store_true",
+                    help="skip the inclination's calibration (nll_inclination / nll_uniform, "
+                         "fitted on the val split)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override an inference setting, e.g. --set intent.use_prior=False")
     args = ap.parse_args(argv)
@@ -134,12 +143,13 @@ def evaluate_main(argv=None):
             result = evaluation.evaluate_baseline(args.baseline, samples, args.k, t[1])
             record["model"] = args.baseline
         else:
+            from dpiu_jax import models
             ckpt = args.checkpoint or f"runs/{args.dataset or 'synthetic'}"
-            if not Path(ckpt).exists():
+            if not models.resolve(ckpt).exists():
                 raise FileNotFoundError(
                     f"no trained model at {ckpt}. Train one with `python train.py"
                     f"{' --dataset ' + args.dataset if args.dataset else ''}` or pass "
-                    "--checkpoint checkpoints/<dataset> (shipped models)")
+                    f"--checkpoint NAME, a shipped model: {', '.join(models.NAMES)}")
             cfg, params, banks, meta = load_prepared(ckpt)
             cfg = config_lib.replace(cfg, **config_lib.parse_overrides(args.set))
             dataset = cfg.data.dataset
@@ -147,6 +157,9 @@ def evaluate_main(argv=None):
                 raise ValueError(f"{ckpt} was trained on {dataset}, not {args.dataset}")
             samples = load_split(dataset, args.split, args.data_root, cfg.data)
             result, preds = evaluation.evaluate_model(cfg, params, banks, samples, args.k, args.seed)
+            if not args.no_calibration:
+                val = samples if args.split == "val" else load_split(dataset, "val", args.data_root, cfg.data)
+                result.update(evaluation.calibration_record(cfg, params, banks, samples, val))
             record.update(model="dpiu", checkpoint=str(ckpt), overrides=args.set,
                           eval_seed=cfg.train.eval_seed if args.seed is None else args.seed,
                           trained_seconds=meta.get("seconds"))

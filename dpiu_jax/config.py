@@ -154,9 +154,6 @@ class IntentConfig:
         paper), 'kmedians' or 'facility' (aimed at the expected nearest distance, minFDE).
       selection_restarts: seeds tried by the random selections, the lowest objective kept.
       temperature: the inclination softmax of eq. 13 runs on scores / temperature.
-      legacy_kmeans: the k-means / k-medians floats of the releases before the scatter-add
-        path ([C, N] tile reductions; SDD's intent chain about 4x slower): the same results
-        up to float round-off, and bit for bit those of the tables published before it.
     """
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
@@ -183,7 +180,12 @@ class IntentConfig:
     selection: str = "kmeans"
     selection_restarts: int = 1
     temperature: float = 1.0
-    legacy_kmeans: bool = False
+
+    def check_k(self, k: int) -> None:
+        """Refuse a number of futures the model cannot give, in a user's words."""
+        if not 1 <= int(k) <= self.num_intentions:
+            raise ValueError(f"k = {k} futures asked for, but this model gives 1 to "
+                             f"{self.num_intentions} per agent (its intent.num_intentions)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -19,9 +19,12 @@ EVAL_BATCH = 512
 
 
 def load_checkpoint(path, cfg_override: Config | None = None):
-    """(cfg, params, banks, meta) from a model directory or a training workdir. The banks
-    come without their padding rows (`memory.trim`: same predictions, less work)."""
+    """(cfg, params, banks, meta) from a shipped model's name (`dpiu_jax.models`), a model
+    directory or a training workdir. The banks come without their padding rows
+    (`memory.trim`: same predictions, less work)."""
     from dpiu_jax import config as config_lib
+    from dpiu_jax import models
+    path = models.resolve(path)
     meta = checkpoint.read_model_meta(path)
     cfg = cfg_override or config_lib.from_dict(meta["config"])
     like = checkpoint.saved_params_like(path)   # the arrays' own shapes (tests/test_shipped.py)
@@ -63,6 +66,7 @@ def _predict_fn(cfg: Config, k: int, params, banks, batch, key):
 def predict_split(cfg: Config, params, banks, samples, k: int, eval_seed: int | None = None):
     """All predictions of a split with the fixed evaluation key: (traj [S, k, T, 2],
     intentions [S, k, 2], probs [S, k]) as numpy, and the seconds taken (after compilation)."""
+    cfg.intent.check_k(k)
     banks = ready_banks(params, banks, cfg)
     key = jax.random.key(cfg.train.eval_seed if eval_seed is None else eval_seed)
     batches = list(iterate_batches(samples, EVAL_BATCH))
@@ -92,9 +96,67 @@ def evaluate_model(cfg, params, banks, samples, ks, eval_seed=None):
         (traj, ints, probs), sec = predict_split(cfg, params, banks, samples, k, eval_seed)
         total += sec
         result.update(scores(traj, samples.fut, k))
+        result[f"oracle_intentions_{k}"] = intention_oracle(ints, samples.fut)
         preds[k] = (traj, ints, probs)
     result["seconds"] = total
     return result, preds
+
+
+_candidates = jax.jit(model.candidates, static_argnames=("cfg",))
+
+
+def bandwidth_grid(samples, n: int = 41) -> np.ndarray:
+    """Candidate kernel widths for `calibration`, in world units: log-spaced from 1e-3 to 10
+    times the split's median true displacement from the last observed point. [n]."""
+    scale = float(np.median(np.linalg.norm(samples.fut[:, -1] - samples.obs[:, -1], axis=-1)))
+    return np.geomspace(1e-3, 10.0, n) * max(scale, 1e-6)
+
+
+def calibration(cfg: Config, params, banks, samples, bandwidths) -> dict:
+    """Does the inclination (eq. 13) say where the truth lies? Over a split: the mean NLL
+    (nats per agent) of the true endpoint under the mixture of Gaussians at the chain's coarse
+    candidates (`model.candidates`), weighted by p and by uniform weights on the same support,
+    at every width of `bandwidths` [H] (`metrics.endpoint_nll`); and the mean distance of the
+    truth to its nearest candidate (the oracle of the candidate set).
+
+    Returns {"bandwidths": [H], "nll_inclination": [H], "nll_uniform": [H],
+    "oracle_candidates": float, "candidates": mean number of weighted candidates}."""
+    banks = ready_banks(params, banks, cfg)
+    hs = jnp.asarray(bandwidths, jnp.float32)
+    nll = jax.jit(jax.vmap(metrics.endpoint_nll, in_axes=(None, None, None, 0)))
+    tot_p, tot_u, oracle, count, n = 0.0, 0.0, 0.0, 0.0, 0
+    for b in iterate_batches(samples, EVAL_BATCH):
+        points, p, valid = _candidates(params, banks, b, cfg=cfg)
+        m = jnp.asarray(b.mask)
+        truth = jnp.asarray(b.fut)[:, -1]
+        uniform = valid / jnp.maximum(valid.sum(-1, keepdims=True), 1)
+        tot_p += np.asarray(jnp.where(m, nll(points, p, truth, hs), 0.0).sum(-1))
+        tot_u += np.asarray(jnp.where(m, nll(points, uniform, truth, hs), 0.0).sum(-1))
+        oracle += float(jnp.where(m, metrics.nearest_candidate(points, valid, truth), 0.0).sum())
+        count += float(jnp.where(m, valid.sum(-1), 0).sum())
+        n += int(m.sum())
+    return {"bandwidths": np.asarray(hs), "nll_inclination": tot_p / n, "nll_uniform": tot_u / n,
+            "oracle_candidates": oracle / n, "candidates": count / n}
+
+
+def calibration_record(cfg: Config, params, banks, samples, val_samples) -> dict:
+    """`calibration` at the one width that fits uniform weights best on `val_samples` (the same
+    width for both weightings, never fitted on the split reported): the JSON fields
+    nll_inclination, nll_uniform (nats per agent), nll_bandwidth (world units),
+    oracle_candidates (world units) and candidates."""
+    grid = calibration(cfg, params, banks, val_samples, bandwidth_grid(val_samples))
+    h = float(grid["bandwidths"][int(np.argmin(grid["nll_uniform"]))])
+    out = grid if samples is val_samples else calibration(cfg, params, banks, samples, [h])
+    i = int(np.argmin(np.abs(out["bandwidths"] - h)))
+    return {"nll_inclination": float(out["nll_inclination"][i]),
+            "nll_uniform": float(out["nll_uniform"][i]), "nll_bandwidth": h,
+            "oracle_candidates": out["oracle_candidates"], "candidates": out["candidates"]}
+
+
+def intention_oracle(ints: np.ndarray, fut: np.ndarray) -> float:
+    """Mean distance of the truth's endpoint to the nearest of the K intentions: [S, K, 2],
+    [S, T, 2] -> float (the best of the chosen, to set beside `oracle_candidates`)."""
+    return float(np.linalg.norm(ints - fut[:, None, -1], axis=-1).min(-1).mean())
 
 
 def evaluate_baseline(name: str, samples, ks, t_pred: int):
@@ -113,6 +175,10 @@ def format_line(dataset, split, n, units, ks, result) -> str:
     for k in ks:
         parts.append(f"K={k}: minADE {result[f'minADE_{k}']:.4f} minFDE {result[f'minFDE_{k}']:.4f} "
                      f"ADE@minFDE {result[f'ADE_at_minFDE_{k}']:.4f}")
+    if "nll_inclination" in result:
+        parts.append(f"endpoint NLL: inclination {result['nll_inclination']:.4f} uniform "
+                     f"{result['nll_uniform']:.4f} nats | nearest of {result['candidates']:.0f} "
+                     f"candidates {result['oracle_candidates']:.4f}")
     return " | ".join(parts)
 
 

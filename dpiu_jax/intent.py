@@ -28,7 +28,7 @@ from dpiu_jax.selection import select_centers
 __all__ = [
     "kmeans", "gaussian_kde", "soft_argmax", "filter_redundant", "retrieve",
     "predict_intentions", "kmeans_init", "log_gaussian_kde", "masked_softmax",
-    "merge_coarse", "num_kept",
+    "merge_coarse", "num_kept", "inclination",
 ]
 
 
@@ -129,13 +129,12 @@ def _literal_prior(y_int: jax.Array, centers: jax.Array, scores: jax.Array,
     return p_cluster[nearest]
 
 
-def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
-    """Single agent. coarse: tuple of [L_r, 2]; scores: tuple of [L_r] -> ([K_p, 2], [K_p])."""
+def _inclination(coarse, scores, cfg: IntentConfig):
+    """Dropout (A6), the multiscale concat and merge (eq. 12) and the inclination softmax
+    (eq. 13) for one agent. coarse / scores: tuples of [L_r, 2] / [L_r] ->
+    (y_all [N, 2], s_all [N] (scaled scores), v_all [N] (kept items), s_m [N] (merged
+    scores), v_m [N] (merge representatives), p [N] (eq. 13, 0 off v_m), seg (N_r per scale))."""
     n_scales = len(coarse) if cfg.use_multiscale else 1
-    k_e = cfg.num_intentions
-    keys = jax.random.split(key, 1 + n_scales)
-
-    # A6 dropout + eq. 12 concat (scores x omega^r if omega_in_merge).
     ys, ss, vs, seg = [], [], [], []
     for r in range(n_scales):
         y, s, v = _dropout(coarse[r], scores[r], cfg)
@@ -145,8 +144,6 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
     y_all, s_all, v_all = jnp.concatenate(ys), jnp.concatenate(ss), jnp.concatenate(vs)
     if not cfg.use_inclination:          # uniform inclination: scores play no part
         s_all = jnp.zeros_like(s_all)
-
-    # Eq. 12 merge of coincident items, eq. 13 softmax over the representatives.
     if cfg.temperature != 1.0:
         s_all = s_all / cfg.temperature
     s_m, v_m = merge_coarse(y_all, s_all, v_all, float(cfg.merge_eps))
@@ -154,6 +151,31 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
         p = masked_softmax(s_m, v_m)
     else:                                # uniform over the distinct (merged) items
         p = v_m / jnp.sum(v_m)
+    return y_all, s_all, v_all, s_m, v_m, p, tuple(seg)
+
+
+@functools.partial(jax.jit, static_argnames=("cfg",))
+def inclination(coarse, scores, cfg: IntentConfig):
+    """The candidates the chain clusters and their inclination p (eq. 12-13), for a batch.
+
+    Args: coarse / scores as in `predict_intentions` (tuples of [B, L_r, 2] / [B, L_r]).
+    Returns: points [B, N, 2] (N = the kept items of the used scales, concatenated),
+      p [B, N] (sums to 1; 0 on items dropped or merged into another), valid [B, N] bool
+      (the items that carry weight: `p`'s support, for a uniform comparison).
+    """
+    coarse, scores = tuple(coarse), tuple(scores)
+    fn = lambda c, s: _inclination(c, s, cfg)[:6]
+    y_all, _, _, _, v_m, p = jax.vmap(fn)(coarse, scores)
+    return y_all, p, v_m
+
+
+def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
+    """Single agent. coarse: tuple of [L_r, 2]; scores: tuple of [L_r] -> ([K_p, 2], [K_p])."""
+    n_scales = len(coarse) if cfg.use_multiscale else 1
+    k_e = cfg.num_intentions
+    keys = jax.random.split(key, 1 + n_scales)
+    # A6 dropout, eq. 12 concat (scores x omega^r if omega_in_merge) and merge, eq. 13.
+    y_all, s_all, v_all, s_m, v_m, p, seg = _inclination(coarse, scores, cfg)
 
     # Eq. 14 soft-argmax point and its probability (A8).
     if cfg.soft_argmax_mode == "spatial":
@@ -167,11 +189,10 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
 
     # Eq. 15-16: p-weighted k-means to K_e - 1 clusters, masses = summed inclinations.
     if cfg.selection == "kmeans" and cfg.selection_restarts == 1:
-        centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters,
-                                  cfg.legacy_kmeans)
+        centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters)
     else:
         centers, mass = select_centers(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters,
-                                       cfg.selection, cfg.selection_restarts, cfg.legacy_kmeans)
+                                       cfg.selection, cfg.selection_restarts)
     y_int = jnp.concatenate([y_max[None], centers], axis=0)                # [K_e, 2]
     log_p_int = _safe_log(jnp.concatenate([p_max[None], mass]))
 
@@ -188,7 +209,7 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
             sl = slice(off, off + seg[r])
             off += seg[r]
             c_r, _, m_r = kmeans(y_all[sl], p_item[sl], keys[1 + r], cfg.num_clusters[r],
-                                 cfg.kmeans_iters, cfg.legacy_kmeans)        # eq. 17
+                                 cfg.kmeans_iters)                           # eq. 17
             if cfg.omega_in_prior:
                 m_r = m_r * cfg.omega[r]                                     # eq. 18
             c_list.append(c_r), m_list.append(m_r)

@@ -63,9 +63,9 @@ def _sample_index(u: jax.Array, probs: jax.Array) -> jax.Array:
     return jnp.minimum(idx, jnp.where(last_pos < 0, probs.shape[0] - 1, last_pos))
 
 
-@functools.partial(jax.jit, static_argnames=("num_clusters", "legacy"))
+@functools.partial(jax.jit, static_argnames=("num_clusters",))
 def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
-                num_clusters: int, legacy: bool = False) -> jax.Array:
+                num_clusters: int) -> jax.Array:
     """Weighted k-means++ initialisation.
 
     The first centre is drawn with probability proportional to the weights, every further
@@ -79,8 +79,6 @@ def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
       weights: [N] float, >= 0 (0 = padding, never chosen unless all are 0).
       key: PRNG key; the result is a deterministic function of it.
       num_clusters: C, static.
-      legacy: static; True computes each D^2 as a reduction over the coordinate axis, as
-        earlier releases did (other float round-off, so an occasional other draw).
 
     Returns:
       centers: [C, 2], each one of the input points.
@@ -92,10 +90,7 @@ def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
     # One uniform per centre, drawn up front (cheap to compile; no PRNG inside the loop).
     u = jax.random.uniform(key, (num_clusters,), points.dtype)
     px, py = points[:, 0], points[:, 1]
-    if legacy:
-        sq_dist = lambda i: jnp.sum((points - points[i]) ** 2, axis=-1)
-    else:
-        sq_dist = lambda i: (px - px[i]) ** 2 + (py - py[i]) ** 2
+    sq_dist = lambda i: (px - px[i]) ** 2 + (py - py[i]) ** 2
 
     first = _sample_index(u[0], base)
     centers = jnp.zeros((num_clusters, 2), points.dtype).at[0].set(points[first])
@@ -114,49 +109,9 @@ def kmeans_init(points: jax.Array, weights: jax.Array, key: jax.Array,
     return centers
 
 
-def _first_argmin(d2: jax.Array, cid: jax.Array) -> jax.Array:
-    """``argmin(d2, axis=0)`` (first index of the minimum; a NaN counts as the minimum) as
-    two plain reductions, which XLA CPU runs much faster than its variadic arg-reduction.
-    d2: [C, N]; cid: [C, 1] int32 = arange(C) -> [N] int32."""
-    dmin = jnp.min(d2, axis=0, keepdims=True)                # NaN-propagating
-    hit = (d2 == dmin) | jnp.isnan(d2)
-    return jnp.min(jnp.where(hit, cid, d2.shape[0]), axis=0)
-
-
-def _lloyd_legacy(points, weights, init_centers, num_iters):
-    """`lloyd` as computed before the scatter-add path: distances as [C, N] tiles, the
-    cluster sums as reductions of a one-hot-weighted tile. The same centres up to the order
-    of the float additions (about 6x slower); kept bit-identical to the earlier release
-    (`IntentConfig.legacy_kmeans`)."""
-    num_clusters = init_centers.shape[0]
-    # Coordinates as [N] rows and distances as [C, N] tiles (the same floats as `nearest`).
-    px, py = points[:, 0], points[:, 1]
-    cid = jnp.arange(num_clusters, dtype=jnp.int32)[:, None]                 # [C, 1]
-
-    def assign(centers):
-        dx = px[None, :] - centers[:, 0:1]
-        dy = py[None, :] - centers[:, 1:2]
-        d2 = dx * dx + dy * dy                                               # [C, N]
-        a = _first_argmin(d2, cid)                                           # [N]
-        w_in = jnp.where(a[None, :] == cid, weights[None, :], 0.0)           # [C, N]
-        return a, w_in
-
-    def body(_, centers):
-        _, w_in = assign(centers)
-        mass = jnp.sum(w_in, axis=1)
-        sums = jnp.stack([jnp.sum(w_in * px[None, :], axis=1),
-                          jnp.sum(w_in * py[None, :], axis=1)], axis=-1)     # [C, 2]
-        safe = jnp.where(mass > 0, mass, 1.0)
-        return jnp.where(mass[:, None] > 0, sums / safe[:, None], centers)
-
-    centers = jax.lax.fori_loop(0, num_iters, body, jnp.asarray(init_centers, points.dtype))
-    assignment, w_in = assign(centers)
-    return centers, assignment, jnp.sum(w_in, axis=1)
-
-
-@functools.partial(jax.jit, static_argnames=("num_iters", "legacy"))
+@functools.partial(jax.jit, static_argnames=("num_iters",))
 def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
-          num_iters: int, legacy: bool = False) -> tuple[jax.Array, jax.Array, jax.Array]:
+          num_iters: int) -> tuple[jax.Array, jax.Array, jax.Array]:
     """`num_iters` weighted Lloyd iterations from given centres.
 
     One iteration: assign every point to its nearest centre (ties -> lowest index), then
@@ -166,15 +121,12 @@ def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
 
     Args:
       points: [N, 2]; weights: [N] (>= 0); init_centers: [C, 2]; num_iters: static.
-      legacy: static; True runs `_lloyd_legacy`, the earlier release's exact floats.
 
     Returns:
       centers [C, 2], assignment [N] int32, mass [C] (sum of weights per cluster).
     """
     points = jnp.asarray(points)
     weights = jnp.asarray(weights, points.dtype)
-    if legacy:
-        return _lloyd_legacy(points, weights, init_centers, num_iters)
     num_clusters = init_centers.shape[0]
     # The mass and the weighted coordinate sums of every cluster in one scatter-add.
     rows = jnp.stack([weights, weights * points[:, 0], weights * points[:, 1]], axis=-1)
@@ -190,9 +142,9 @@ def lloyd(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
     return centers, assignment, cluster_sums(assignment, weights[:, None], num_clusters)[:, 0]
 
 
-@functools.partial(jax.jit, static_argnames=("num_clusters", "num_iters", "legacy"))
+@functools.partial(jax.jit, static_argnames=("num_clusters", "num_iters"))
 def kmeans(points: jax.Array, weights: jax.Array, key: jax.Array, num_clusters: int,
-           num_iters: int, legacy: bool = False) -> tuple[jax.Array, jax.Array, jax.Array]:
+           num_iters: int) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Weighted k-means: k-means++ init (`kmeans_init`) + `num_iters` Lloyd steps (`lloyd`).
 
     Used for eq. 15-16 (K_e - 1 clusters over the merged coarse intentions, weights = p)
@@ -206,11 +158,10 @@ def kmeans(points: jax.Array, weights: jax.Array, key: jax.Array, num_clusters: 
       key: PRNG key (only the initialisation is random).
       num_clusters: C, static.
       num_iters: Lloyd iterations, static.
-      legacy: static, see `lloyd`.
 
     Returns:
       centers: [C, 2]; assignment: [N] int32; mass: [C] = sum of the weights per cluster
       (eq. 16 when the weights are the inclinations p).
     """
-    init = kmeans_init(points, weights, key, num_clusters, legacy)
-    return lloyd(points, weights, init, num_iters, legacy)
+    init = kmeans_init(points, weights, key, num_clusters)
+    return lloyd(points, weights, init, num_iters)

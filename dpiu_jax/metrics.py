@@ -16,6 +16,8 @@ from typing import Optional, Sequence
 import jax
 import jax.numpy as jnp
 
+from dpiu_jax.kde import log_gaussian_kde
+
 
 def _disp_one(pred: jax.Array, gt: jax.Array) -> jax.Array:
     return jnp.linalg.norm(pred - gt[None], axis=-1)                       # [K, T]
@@ -52,6 +54,28 @@ def ade_at_min_fde(pred: jax.Array, gt: jax.Array) -> jax.Array:
 def miss_rate(pred: jax.Array, gt: jax.Array, threshold: float | jax.Array) -> jax.Array:
     """1.0 where min FDE > threshold, else 0.0. -> [B] float32."""
     return (min_fde(pred, gt) > threshold).astype(jnp.float32)
+
+
+@jax.jit
+def endpoint_nll(points: jax.Array, weights: jax.Array, truth: jax.Array,
+                 bandwidth: float | jax.Array) -> jax.Array:
+    """Calibration of the candidates' weights: the negative log-likelihood of the true
+    endpoint under the mixture of isotropic Gaussians (std `bandwidth`) centred at the
+    candidates, ``-log sum_i w_i N(truth; points_i, h^2 I)``, in nats.
+
+    points [B, N, 2], weights [B, N] (>= 0; normalised per agent; 0 = padding),
+    truth [B, 2], bandwidth scalar -> [B]. Uniform weights over the same support give the
+    baseline that an informative inclination (eq. 13) must beat."""
+    one = lambda c, w, y: log_gaussian_kde(y[None], c, w, bandwidth)[0]
+    return -jax.vmap(one)(points, weights, truth)
+
+
+@jax.jit
+def nearest_candidate(points: jax.Array, valid: jax.Array, truth: jax.Array) -> jax.Array:
+    """Oracle distance: the truth to its nearest valid candidate. [B, N, 2], [B, N], [B, 2]
+    -> [B] (inf where an agent has no valid candidate)."""
+    d = jnp.linalg.norm(points - truth[:, None], axis=-1)
+    return jnp.min(jnp.where(valid, d, jnp.inf), axis=-1)
 
 
 def masked_mean(values: jax.Array, mask: Optional[jax.Array] = None) -> jax.Array:

@@ -159,9 +159,26 @@ def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Confi
     k_int, k_gen = jax.random.split(key)
     ints, probs = intent.predict_intentions(coarse, scores, k_int, cfg.intent, k)
     traj = generate(params, feats[0], ints, k_gen, cfg)
-    if cfg.data.scale.memonet_output:                     # ScaleConfig.memonet_output
-        frame = frame._replace(scale=frame.scale * frame.scale)
+    frame = output_frame(frame, cfg)
     return Prediction(to_world(traj, frame), to_world(ints, frame), probs)
+
+
+def output_frame(frame, cfg: Config):
+    """The frame predictions are mapped back to the world with: `normalize`'s, or with the
+    speed scale applied twice under `ScaleConfig.memonet_output`."""
+    if cfg.data.scale.memonet_output:
+        return frame._replace(scale=frame.scale * frame.scale)
+    return frame
+
+
+def candidates(params: dict, banks: tuple, batch: Batch, cfg: Config):
+    """The coarse intentions the chain clusters and their inclination (eq. 10-13), in world
+    units: points [B, N, 2], p [B, N] (sums to 1 per agent), valid [B, N] bool (p's support).
+    What `evaluation.calibration` scores against the true endpoint."""
+    inputs, frame = normalize(batch, cfg.data)
+    coarse, scores, _ = coarse_intentions(params, banks, inputs, cfg)
+    points, p, valid = intent.inclination(coarse, scores, cfg.intent)
+    return to_world(points, output_frame(frame, cfg)), p, valid
 
 
 def intention_points(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Config,
@@ -180,4 +197,4 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "encode",
            "prepare_banks", "coarse_intentions",
-           "generate", "predict", "intention_points", "discriminate", "cosine"]
+           "generate", "predict", "candidates", "output_frame", "intention_points", "discriminate", "cosine"]

@@ -1,7 +1,7 @@
 """`Predictor`: a trained model behind one call, in world units, at any number of agents.
 
     from dpiu_jax import Predictor
-    p = Predictor.load("checkpoints/sdd")
+    p = Predictor.load("sdd")            # a shipped model's name, or a path
     out = p.predict(past, neighbours, neighbour_mask, k=20, key=jax.random.key(0))
     out.trajectories, out.intentions, out.probabilities     # [N, k, T_pred, 2], [N, k, 2], [N, k]
 
@@ -25,10 +25,13 @@ BUCKETS = (1, 8, 64, 512)
 
 
 def load_prepared(path: str | os.PathLike):
-    """(cfg, params, banks as `model.ReadyBank`s, meta) of a model directory or training
-    workdir: `evaluation.load_checkpoint` and `model.prepare_banks`, or, when the cache is on,
+    """(cfg, params, banks as `model.ReadyBank`s, meta) of a shipped model's name
+    (`dpiu_jax.models`), a model directory or a training workdir: `evaluation.load_checkpoint` and `model.prepare_banks`, or, when the cache is on,
     the same arrays read back from the prepared-model cache (`compile_cache.prepared_model`),
     which skips orbax altogether."""
+    from dpiu_jax import models
+    path = models.resolve(path)
+
     def build():
         from dpiu_jax.evaluation import load_checkpoint, ready_banks
         cfg, params, banks, meta = load_checkpoint(path)
@@ -103,7 +106,9 @@ class Predictor:
     @classmethod
     def load(cls, path: str | os.PathLike, compile_cache: bool | str | os.PathLike = True
              ) -> "Predictor":
-        """A model directory or training workdir (`load_prepared`).
+        """A shipped model's name (`dpiu_jax.models.NAMES`: "sdd", "eth", ...; fetched and
+        verified on first use outside a checkout), a model directory or a training workdir
+        (`load_prepared`).
 
         compile_cache: True turns on the persistent compilation cache
         (`dpiu_jax.compile_cache.enable`: `$DPIU_JAX_CACHE`, else the user's cache folder),
@@ -131,6 +136,7 @@ class Predictor:
           `Forecast` of numpy arrays: [N, k, T_pred, 2], [N, k, 2], [N, k].
         """
         d = self.cfg.data
+        self.cfg.intent.check_k(k)
         obs = np.asarray(past, np.float32)
         n = obs.shape[0] if obs.ndim == 3 else -1
         if obs.shape != (n, d.t_obs, 2):

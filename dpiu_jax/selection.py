@@ -41,35 +41,20 @@ def _nearest_dist(points: jax.Array, centers: jax.Array) -> tuple[jax.Array, jax
     return a, jnp.sqrt(d2 + _EPS ** 2)
 
 
-def _assign_mass(points, weights, centers):
-    """The earlier releases' assignment (`legacy=True`): [C, N] distances, weights
-    of each cluster's points as a [C, N] tile."""
-    d = _dists(points, centers)                                            # [C, N]
-    a = jnp.argmin(d, axis=0)
-    w_in = jnp.where(a[None, :] == jnp.arange(centers.shape[0])[:, None], weights[None, :], 0.0)
-    return d, w_in
-
-
 def objective(points: jax.Array, weights: jax.Array, centers: jax.Array,
-              squared: bool = False, legacy: bool = False) -> jax.Array:
-    """sum_i w_i min_j |x_i - c_j| (or squared): [N, 2], [N], [C, 2] -> scalar. `legacy`
-    reduces an [C, N] tile as the earlier release did (the same value up to round-off)."""
-    if legacy:
-        d = jnp.min(_dists(points, centers), axis=0)
-    else:
-        d = _nearest_dist(points, centers)[1]
+              squared: bool = False) -> jax.Array:
+    """sum_i w_i min_j |x_i - c_j| (or squared): [N, 2], [N], [C, 2] -> scalar."""
+    d = _nearest_dist(points, centers)[1]
     return jnp.sum(weights * (d * d if squared else d))
 
 
-@functools.partial(jax.jit, static_argnames=("num_iters", "legacy"))
+@functools.partial(jax.jit, static_argnames=("num_iters",))
 def weiszfeld(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
-              num_iters: int, legacy: bool = False) -> tuple[jax.Array, jax.Array]:
+              num_iters: int) -> tuple[jax.Array, jax.Array]:
     """`num_iters` weighted k-median steps: assign to the nearest centre, then one
     Weiszfeld update per cluster, c <- sum(w x / d) / sum(w / d) over its points (a cluster
     without weight keeps its centre). -> (centers [C, 2], mass [C]). The cluster sums are
-    one scatter-add; `legacy` computes them from [C, N] tiles, the earlier release's floats."""
-    if legacy:
-        return _weiszfeld_legacy(points, weights, init_centers, num_iters)
+    one scatter-add."""
     num_clusters = init_centers.shape[0]
 
     def body(_, c):
@@ -84,20 +69,6 @@ def weiszfeld(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
     c = jax.lax.fori_loop(0, num_iters, body, init_centers)
     a = nearest(points, c)[0]
     return c, cluster_sums(a, weights[:, None], num_clusters)[:, 0]
-
-
-def _weiszfeld_legacy(points, weights, init_centers, num_iters):
-    """`weiszfeld` as computed before the scatter-add path (bit-identical to it)."""
-    def body(_, c):
-        d, w_in = _assign_mass(points, weights, c)
-        coef = w_in / d                                                     # [C, N]
-        tot = jnp.sum(coef, axis=1)
-        new = (coef @ points) / jnp.where(tot > 0, tot, 1.0)[:, None]
-        return jnp.where(tot[:, None] > 0, new, c)
-
-    c = jax.lax.fori_loop(0, num_iters, body, init_centers)
-    _, w_in = _assign_mass(points, weights, c)
-    return c, jnp.sum(w_in, axis=1)
 
 
 @functools.partial(jax.jit, static_argnames=("num_clusters",))
@@ -121,17 +92,14 @@ def greedy_facility(points: jax.Array, weights: jax.Array, num_clusters: int) ->
     return centers
 
 
-@functools.partial(jax.jit, static_argnames=("method", "num_clusters", "num_iters", "restarts",
-                                             "legacy"))
+@functools.partial(jax.jit, static_argnames=("method", "num_clusters", "num_iters", "restarts"))
 def select_centers(points: jax.Array, weights: jax.Array, key: jax.Array, num_clusters: int,
-                   num_iters: int, method: str = "kmeans", restarts: int = 1,
-                   legacy: bool = False) -> tuple[jax.Array, jax.Array]:
+                   num_iters: int, method: str = "kmeans", restarts: int = 1) -> tuple[jax.Array, jax.Array]:
     """Centres of eq. 15-16 by `method` (see the module docstring).
 
     Args:
       points: [N, 2]; weights: [N] >= 0 (0 = padding); key: PRNG key; num_clusters: C;
-      num_iters: Lloyd / Weiszfeld steps; method: one of METHODS; restarts: seeds to try;
-      legacy: the earlier release's [C, N] reductions (see `kmeans.lloyd`).
+      num_iters: Lloyd / Weiszfeld steps; method: one of METHODS; restarts: seeds to try.
     Returns:
       centers [C, 2], mass [C].
     """
@@ -141,15 +109,15 @@ def select_centers(points: jax.Array, weights: jax.Array, key: jax.Array, num_cl
     weights = jax.lax.stop_gradient(jnp.asarray(weights, points.dtype))
     if method == "facility":
         return weiszfeld(points, weights, greedy_facility(points, weights, num_clusters),
-                         num_iters, legacy)
+                         num_iters)
 
     def one(k):
         if method == "kmeans":
-            c, _, m = kmeans(points, weights, k, num_clusters, num_iters, legacy)
+            c, _, m = kmeans(points, weights, k, num_clusters, num_iters)
         else:
-            init = kmeans_init(points, weights, k, num_clusters, legacy)
-            c, m = weiszfeld(points, weights, init, num_iters, legacy)
-        return c, m, objective(points, weights, c, method == "kmeans", legacy)
+            init = kmeans_init(points, weights, k, num_clusters)
+            c, m = weiszfeld(points, weights, init, num_iters)
+        return c, m, objective(points, weights, c, method == "kmeans")
 
     if restarts == 1:
         c, m, _ = one(key)

@@ -2,7 +2,7 @@
 
     python scripts/compare_predictions.py sdd --save /tmp/ref_sdd.npz      # on the old code
     python scripts/compare_predictions.py sdd --compare /tmp/ref_sdd.npz   # on the new code
-    python scripts/compare_predictions.py sdd --compare /tmp/ref_sdd.npz --set intent.legacy_kmeans=True
+    python scripts/compare_predictions.py sdd --compare /tmp/ref_sdd.npz --set intent.use_prior=False
 
 Prints the metrics and, with --compare, whether trajectories, intentions and probabilities are
 bit-identical (else the largest difference and how many agents differ).

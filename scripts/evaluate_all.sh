@@ -1,9 +1,8 @@
 #!/usr/bin/env bash
 # Evaluate every shipped checkpoint with the README's command -> results/models/<d>.{json,txt}
 #   bash scripts/evaluate_all.sh [DATA_ROOT] [datasets...]
-# OUT=<dir> writes elsewhere and SET=<key=value> adds one inference override, e.g. the
-# earlier release's exact k-means floats:
-#   OUT=results/models_legacy SET=intent.legacy_kmeans=True bash scripts/evaluate_all.sh
+# OUT=<dir> writes elsewhere and SET=<key=value> adds one inference override, e.g.
+#   OUT=/tmp/no_prior SET=intent.use_prior=False bash scripts/evaluate_all.sh
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
 shift || true

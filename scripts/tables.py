@@ -536,24 +536,37 @@ def py312_table():
                          "Python 3.11 stack")
 
 
-def legacy_table():
-    """The headline metrics of the scatter-add k-means (results/models/, shipped) beside the
-    earlier release's [C, N] reductions on the same machine (results/models_legacy/,
-    `--set intent.legacy_kmeans=True`) and the earlier release's published files, measured on
-    the machine of that time (results/models_xeon/, an Intel Xeon)."""
-    base, legacy, xeon = load("models/*.json"), load("models_legacy/*.json"), load("models_xeon/*.json")
-    if not legacy:
-        return ("(not generated yet: OUT=results/models_legacy SET=intent.legacy_kmeans=True "
-                "bash scripts/evaluate_all.sh)")
-    rows = ["| dataset | earlier release, Intel Xeon, ADE / FDE | legacy k-means, this machine | "
-            "scatter-add k-means (shipped), this machine | scatter-add vs legacy, ADE / FDE |",
-            "|---|---|---|---|---|"]
+def zoo_table():
+    """The shipped models as `python -m dpiu_jax.models list` names them (the package's
+    manifest, dpiu_jax/models.json), without the cache column."""
+    zoo = json.loads(Path("dpiu_jax/models.json").read_text())
+    rows = ["| name | dataset | units | ADE / FDE protocol | test ADE / FDE | size (MiB) |",
+            "|---|---|---|---|---|---:|"]
+    for name, e in zoo.items():
+        rows.append(f"| `{name}` | {e['dataset']} | {e['units']} | {e['protocol']} | "
+                    f"{e['ade']:.3f} / {e['fde']:.3f} | {e['bytes'] / 2**20:.1f} |")
+    return "\n".join(rows)
+
+
+def calibration_table():
+    """Does the inclination say where the truth lies? Per dataset, the validation and test
+    splits (results/calibration/<d>_val.json, results/models/<d>.json, both written by
+    evaluate.py): the true endpoint's NLL under the candidates weighted by p and uniformly
+    (one kernel width, fitted on validation), and the two oracles."""
+    val, test = load("calibration/*_val.json"), load("models/*.json")
+    if not any("nll_inclination" in r for r in test.values()):
+        return "(not generated yet: bash scripts/calibration.sh)"
+    rows = ["| dataset | split | candidates | NLL, inclination p (nats) | NLL, uniform (nats) | p − uniform | "
+            "kernel width | truth to nearest candidate | truth to nearest of the 20 intentions |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for d in DATASETS:
-        if d in base and d in legacy:
-            a, b = headline(legacy[d]), headline(base[d])
-            x = f"{headline(xeon[d])[0]:.3f} / {headline(xeon[d])[1]:.3f}" if d in xeon else "-"
-            rows.append(f"| {d} | {x} | {a[0]:.4f} / {a[1]:.4f} | {b[0]:.4f} / {b[1]:.4f} | "
-                        f"{100 * (b[0] / a[0] - 1):+.2f} % / {100 * (b[1] / a[1] - 1):+.2f} % |")
+        for split, r in (("val", val.get(d)), ("test", test.get(d))):
+            if r is None or "nll_inclination" not in r:
+                continue
+            rows.append(f"| {d} | {split} | {r['candidates']:.0f} | {r['nll_inclination']:.4f} | "
+                        f"{r['nll_uniform']:.4f} | {r['nll_inclination'] - r['nll_uniform']:+.4f} | "
+                        f"{r['nll_bandwidth']:.3g} {r['units']} | {r['oracle_candidates']:.3f} | "
+                        f"{r['oracle_intentions_20']:.3f} |")
     return "\n".join(rows)
 
 
@@ -627,7 +640,7 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablat
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
           "train_speed": train_speed_table, "recurrent": recurrent_table, "schedule": schedule_table,
           "tune": tune_table, "headline": headline_table, "perf": perf_table,
-          "profile": profile_table, "py312": py312_table, "legacy_kmeans": legacy_table,
+          "profile": profile_table, "py312": py312_table, "zoo": zoo_table, "calibration": calibration_table,
           "compact": compact_table,
           "compact_fidelity": compact_fidelity_table, "choice": choice_table}
 

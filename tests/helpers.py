@@ -1,7 +1,11 @@
 """Shared test utilities: tiny config and small batches."""
 from __future__ import annotations
 
+import contextlib
+import http.server
+import re
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -44,3 +48,51 @@ def xor_middle(path: Path, n: int = 300) -> None:
     for i in range(mid, mid + n):
         raw[i] ^= 0x5A
     Path(path).write_bytes(bytes(raw))
+
+
+class RangeHandler(http.server.BaseHTTPRequestHandler):
+    def do_GET(self):  # noqa: N802
+        srv, rng = self.server, self.headers.get("Range")
+        data = srv.files.get(self.path)
+        if data is None:
+            srv.log.append((self.path, rng, 404, 0))
+            self.send_error(404)
+            return
+        start = int(re.fullmatch(r"bytes=(\d+)-", rng)[1]) if rng and srv.honour_range else 0
+        if start >= len(data) > 0:
+            srv.log.append((self.path, rng, 416, 0))
+            self.send_response(416)
+            self.send_header("Content-Range", f"bytes */{len(data)}")
+            self.send_header("Content-Length", "0")
+            self.end_headers()
+            return
+        status = 206 if start else 200
+        self.send_response(status)
+        if start:
+            self.send_header("Content-Range", f"bytes {start}-{len(data) - 1}/{len(data)}")
+        self.send_header("Content-Length", str(len(data) - start))
+        self.end_headers()
+        end = min(len(data), start + srv.cut.pop(self.path, len(data)))  # cut: drops once
+        self.wfile.write(data[start:end])
+        self.close_connection = end < len(data)
+        srv.log.append((self.path, rng, status, end - start))
+
+    def log_message(self, *args):
+        pass
+
+
+@contextlib.contextmanager
+def local_server(files: dict[str, bytes] | None = None):
+    """An HTTP server on 127.0.0.1 (random port) serving `files` ({url path: bytes}) with
+    `RangeHandler`, stopped on exit; `.url`, `.files`, `.log`, `.cut`, `.honour_range`."""
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), RangeHandler)
+    srv.files, srv.log, srv.cut, srv.honour_range = dict(files or {}), [], {}, True
+    srv.url = f"http://127.0.0.1:{srv.server_address[1]}"
+    thread = threading.Thread(target=srv.serve_forever, args=(0.02,), daemon=True)
+    thread.start()
+    try:
+        yield srv
+    finally:
+        srv.shutdown()
+        srv.server_close()
+        thread.join()

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import errno
 import hashlib
-import http.server
 import importlib.util
 import io
 import os
@@ -16,14 +15,13 @@ import pickle
 import re
 import socket
 import sys
-import threading
 import zipfile
 from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
 
-import helpers  # noqa: F401  (puts the repo root on sys.path)
+import helpers
 from dpiu_jax.data import download, sources
 
 DATASETS = ("eth_ucy", "sdd", "apolloscape")
@@ -34,48 +32,10 @@ _ROWS = [(0, 28.0, 1539.5, 578.0), (12, 28.0, 0.1 + 0.2, 1e-05)]
 _TEXT = b"0 28 1539.5 578.0\n12 28 0.30000000000000004 1e-05\n"
 
 
-class _Handler(http.server.BaseHTTPRequestHandler):
-    def do_GET(self):  # noqa: N802
-        srv, rng = self.server, self.headers.get("Range")
-        data = srv.files.get(self.path)
-        if data is None:
-            srv.log.append((self.path, rng, 404, 0))
-            self.send_error(404)
-            return
-        start = int(re.fullmatch(r"bytes=(\d+)-", rng)[1]) if rng and srv.honour_range else 0
-        if start >= len(data) > 0:
-            srv.log.append((self.path, rng, 416, 0))
-            self.send_response(416)
-            self.send_header("Content-Range", f"bytes */{len(data)}")
-            self.send_header("Content-Length", "0")
-            self.end_headers()
-            return
-        status = 206 if start else 200
-        self.send_response(status)
-        if start:
-            self.send_header("Content-Range", f"bytes {start}-{len(data) - 1}/{len(data)}")
-        self.send_header("Content-Length", str(len(data) - start))
-        self.end_headers()
-        end = min(len(data), start + srv.cut.pop(self.path, len(data)))  # cut: drops once
-        self.wfile.write(data[start:end])
-        self.close_connection = end < len(data)
-        srv.log.append((self.path, rng, status, end - start))
-
-    def log_message(self, *args):
-        pass
-
-
 @pytest.fixture
 def server():
-    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
-    srv.files, srv.log, srv.cut, srv.honour_range = {}, [], {}, True
-    srv.url = f"http://127.0.0.1:{srv.server_address[1]}"
-    thread = threading.Thread(target=srv.serve_forever, args=(0.02,), daemon=True)
-    thread.start()
-    yield srv
-    srv.shutdown()
-    srv.server_close()
-    thread.join()
+    with helpers.local_server() as srv:
+        yield srv
 
 
 def _fake_sources() -> tuple[dict[str, bytes], dict[str, dict[str, bytes]]]:

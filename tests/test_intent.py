@@ -183,3 +183,20 @@ def test_default_config():
     s = tuple(-np.sort(-rng.uniform(-1, 1, (2, l)), 1).astype(np.float32) for l in cfg.num_retrieved)
     y, p = predict_intentions(c, s, jax.random.PRNGKey(0), cfg, 20)
     check_output(y, p, 2, 20)
+
+
+def test_inclination_is_the_chains_softmax_and_uniform_when_switched_off():
+    coarse, scores = random_inputs(5)
+    pts, p, valid = intent.inclination(coarse, scores, CFG)
+    n = sum(num_kept(l, CFG) for l in L)
+    assert pts.shape == (3, n, 2) and p.shape == valid.shape == (3, n)
+    np.testing.assert_allclose(np.asarray(p).sum(1), 1.0, atol=1e-5)
+    # eq. 13 by hand on the kept (top keep_frac) items of each scale, concatenated
+    kept = [np.sort(s, axis=1)[:, ::-1][:, :num_kept(s.shape[1], CFG)] for s in scores]
+    logits = np.concatenate([k * w for k, w in zip(kept, CFG.omega)], 1) if CFG.omega_in_merge \
+        else np.concatenate(kept, 1)
+    ref = np.exp(logits - logits.max(1, keepdims=True))
+    np.testing.assert_allclose(np.asarray(p), ref / ref.sum(1, keepdims=True), rtol=1e-4, atol=1e-7)
+    _, pu, vu = intent.inclination(coarse, scores, dataclasses.replace(CFG, use_inclination=False))
+    np.testing.assert_allclose(np.asarray(pu), 1.0 / n, rtol=1e-5)
+    assert np.asarray(vu).all()

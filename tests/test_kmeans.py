@@ -59,20 +59,19 @@ def test_vs_sklearn_blobs():
                                atol=1e-3)
 
 
-@pytest.mark.parametrize("legacy", [False, True])
-def test_equals_numpy_lloyd_from_same_init(legacy):
+def test_equals_numpy_lloyd_from_same_init():
     rng = np.random.default_rng(3)
     x = rng.normal(0, 5, (150, 2)).astype(np.float32)
     w = rng.uniform(0, 1, 150).astype(np.float32)
     w[rng.random(150) < 0.2] = 0.0
     key = jax.random.PRNGKey(7)
     init = np.asarray(kmeans_init(x, w, key, 6))
-    c, a, m = kmeans(x, w, key, 6, 7, legacy)
+    c, a, m = kmeans(x, w, key, 6, 7)
     rc, ra, rm = numpy_lloyd(x, w, init, 7)
     np.testing.assert_array_equal(np.asarray(a), ra)
     np.testing.assert_allclose(np.asarray(c), rc, atol=1e-4)
     np.testing.assert_allclose(np.asarray(m), rm, rtol=1e-5)
-    c2, a2, m2 = lloyd(x, w, init, 7, legacy)
+    c2, a2, m2 = lloyd(x, w, init, 7)
     np.testing.assert_array_equal(np.asarray(c2), np.asarray(c))
 
 

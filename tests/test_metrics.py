@@ -4,6 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from dpiu_jax import metrics
 from dpiu_jax.metrics import (ade_at_min_fde, decline_table, displacement, min_ade, min_fde,
                               miss_rate, summarize)
 
@@ -72,3 +73,32 @@ def test_decline_table_paper_numbers():
     rates = decline_table({20: 8.29, 14: 9.40, 8: 10.91, 2: 15.56})
     assert set(rates) == {14, 8, 2}
     assert {k: round(v, 2) for k, v in rates.items()} == {14: 13.39, 8: 16.06, 2: 42.62}
+
+
+def test_endpoint_nll_vs_scipy_mixture_and_uniform_baseline():
+    from scipy.stats import multivariate_normal
+    rng = np.random.default_rng(3)
+    pts = rng.normal(0, 2, (4, 9, 2)).astype(np.float32)
+    w = rng.uniform(0, 1, (4, 9)).astype(np.float32)
+    w[:, -2:] = 0.0                                           # padding
+    truth = rng.normal(0, 2, (4, 2)).astype(np.float32)
+    h = 0.8
+    ref = [-np.log(sum(wi / wa.sum() * multivariate_normal(c, h * h * np.eye(2)).pdf(t)
+                       for c, wi in zip(pa, wa) if wi > 0)) for pa, wa, t in zip(pts, w, truth)]
+    got = np.asarray(metrics.endpoint_nll(pts, w, truth, h))
+    np.testing.assert_allclose(got, ref, rtol=1e-4)
+    # all the weight on the candidate at the truth beats uniform weights by the hand-computed gap
+    pts[0, 0] = truth[0] + 100.0
+    pts[0, 1] = truth[0]
+    one_hot = np.zeros((1, 9), np.float32)
+    one_hot[0, 1] = 1.0
+    sharp = float(metrics.endpoint_nll(pts[:1], one_hot, truth[:1], h)[0])
+    np.testing.assert_allclose(sharp, np.log(2 * np.pi * h * h), rtol=1e-5)
+    assert sharp < float(metrics.endpoint_nll(pts[:1], np.ones((1, 9), np.float32), truth[:1], h)[0])
+
+
+def test_nearest_candidate_by_hand():
+    pts = np.array([[[0, 0], [3, 4], [1, 1]]], np.float32)
+    valid = np.array([[False, True, True]])
+    d = metrics.nearest_candidate(pts, valid, np.zeros((1, 2), np.float32))
+    np.testing.assert_allclose(np.asarray(d), [np.sqrt(2)], rtol=1e-6)

@@ -38,18 +38,17 @@ def numpy_weiszfeld(x, w, init, iters, eps=1e-6):
     return c, np.array([w64[a == j].sum() for j in range(len(c))])
 
 
-@pytest.mark.parametrize("legacy", [False, True])
-def test_weiszfeld_steps_equal_numpy(legacy):
+def test_weiszfeld_steps_equal_numpy():
     x, w = cloud(1)
     w[::7] = 0.0
     init = x[[0, 5, 30, 45]] + np.float32(0.37)           # off the points: no 1/eps weights
-    c, m = selection.weiszfeld(jnp.asarray(x), jnp.asarray(w), jnp.asarray(init), 6, legacy)
+    c, m = selection.weiszfeld(jnp.asarray(x), jnp.asarray(w), jnp.asarray(init), 6)
     rc, rm = numpy_weiszfeld(x, w, init, 6)
     np.testing.assert_allclose(np.asarray(c), rc, atol=1e-4)
     np.testing.assert_allclose(np.asarray(m), rm, rtol=1e-5)
     for sq in (False, True):
         d = np.sqrt(((x[:, None] - rc[None]) ** 2).sum(-1) + 1e-12).min(1)
-        np.testing.assert_allclose(float(selection.objective(x, w, rc.astype(np.float32), sq, legacy)),
+        np.testing.assert_allclose(float(selection.objective(x, w, rc.astype(np.float32), sq)),
                                    np.sum(w * (d * d if sq else d)), rtol=1e-5)
 
 

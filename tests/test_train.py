@@ -272,3 +272,119 @@ def test_int8_banks_round_trip_within_half_a_step(trained, tmp_path):
             a, c = np.asarray(a, np.float32), np.asarray(c)
             step = np.abs(a).max(1, keepdims=True) / 127
             assert (np.abs(a - c) <= 0.5 * step * 1.01 + 1e-6).all()
+
+
+HOLD_LOCK = """
+import sys, time
+from dpiu_jax.train import lock
+lock.acquire(sys.argv[1])
+print("held", flush=True)
+time.sleep(120)
+"""
+
+
+def _holder(workdir):
+    p = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(workdir)], cwd=ROOT,
+                         stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "held"
+    return p
+
+
+def test_a_second_trainer_on_a_workdir_is_refused_and_a_dead_owners_lock_taken_over(tmp_path):
+    from dpiu_jax.train import lock
+    holder = _holder(tmp_path)
+    try:
+        with pytest.raises(lock.WorkdirBusy, match=f"in use by another training process \\(pid {holder.pid}"):
+            loop.Trainer(tiny_config(), tmp_path, progress=False, log=lambda *_: None)
+    finally:
+        holder.kill()                       # SIGKILL: the kernel drops its lock
+        holder.wait()
+    lock.acquire(tmp_path)                  # taken over
+    assert f"pid {__import__('os').getpid()}" in (tmp_path / lock.LOCK_NAME).read_text()
+    lock.release(tmp_path)
+
+
+@pytest.mark.slow
+def test_cli_refuses_a_busy_workdir_in_one_line(tmp_path):
+    holder = _holder(tmp_path)
+    try:
+        r = _run("train.py", "--workdir", str(tmp_path), "--config", "test", "--no-progress")
+    finally:
+        holder.kill()
+        holder.wait()
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert f"pid {holder.pid}" in r.stderr and str(tmp_path) in r.stderr
+
+
+def _fill_disk_at(monkeypatch, nth: int):
+    """Make the nth checkpoint save of this process fail as a full disk does in orbax:
+    a half-written temporary folder, then tensorstore's RESOURCE_EXHAUSTED."""
+    import errno
+    original = checkpoint.Manager.save
+    calls = {"n": 0}
+
+    def save(self, step, state, meta):
+        calls["n"] += 1
+        if calls["n"] != nth:
+            return original(self, step, state, meta)
+        real = self._mngr.save
+
+        def full(step, *a, **k):
+            (self.directory / f"{step}.orbax-checkpoint-tmp-1").mkdir()
+            raise ValueError("RESOURCE_EXHAUSTED: ... No space left on device") from \
+                OSError(errno.ENOSPC, "No space left on device")
+        self._mngr.save = full
+        try:
+            return original(self, step, state, meta)
+        finally:
+            self._mngr.save = real
+    monkeypatch.setattr(checkpoint.Manager, "save", save)
+
+
+def test_a_full_disk_is_one_line_and_the_resume_stays_exact(trained, tmp_path, monkeypatch):
+    _fill_disk_at(monkeypatch, 4)
+    with pytest.raises(checkpoint.CheckpointError) as e:
+        loop.train_and_evaluate(tiny_config(), tmp_path, progress=False, log=lambda *_: None)
+    msg = str(e.value)
+    assert msg.startswith(f"the disk holding {tmp_path / 'ckpt'} is full: checkpoint ") and \
+        "MiB are free; the last good checkpoint" in msg, msg
+    assert not list((tmp_path / "ckpt").glob("*tmp*"))
+    monkeypatch.undo()
+    loop.train_and_evaluate(tiny_config(), tmp_path, progress=False, log=lambda *_: None)
+    _, p_ref, b_ref, _ = evaluation.load_checkpoint(trained)
+    _, p_res, b_res, _ = evaluation.load_checkpoint(tmp_path)
+    for x, y in zip(_leaves((p_ref, b_ref)), _leaves((p_res, b_res))):
+        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
+
+
+def test_k_above_the_models_intentions_is_said_in_the_users_terms(trained):
+    cfg, params, banks, _ = evaluation.load_checkpoint(trained)
+    samples = load_split("synthetic", "test", None, cfg.data)
+    n = cfg.intent.num_intentions
+    with pytest.raises(ValueError, match=f"k = {n + 1} futures asked for, but this model gives 1 to {n} per agent"):
+        evaluation.evaluate_model(cfg, params, banks, samples, [n + 1])
+
+
+FULL_DISK_CLI = """
+import errno, sys
+from dpiu_jax.train import checkpoint
+original, calls = checkpoint.Manager.save, {"n": 0}
+def save(self, step, state, meta):
+    calls["n"] += 1
+    if calls["n"] == 3:
+        def full(*a, **k):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self._mngr.save = full
+    return original(self, step, state, meta)
+checkpoint.Manager.save = save
+from dpiu_jax.cli import train_main
+train_main(sys.argv[1:])
+"""
+
+
+@pytest.mark.slow
+def test_cli_full_disk_ends_with_one_line_and_no_traceback(tmp_path):
+    r = _run("-c", FULL_DISK_CLI, "--workdir", str(tmp_path), "--config", "test", "--no-progress")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"error: the disk holding {tmp_path / 'ckpt'} is full"), r.stderr[-2000:]

@@ -1,5 +1,6 @@
 """The package as a user installs it: build the wheel, install it (not editable) into a fresh venv
-and run the README's library example there, outside the checkout, loading a checkpoint by path."""
+and run the README's library and Predictor examples there, outside the checkout, loading the
+shipped SDD model by name from a local HTTP server (then again with the server stopped)."""
 from __future__ import annotations
 
 import os
@@ -11,6 +12,10 @@ import sysconfig
 import zipfile
 from pathlib import Path
 
+import pytest
+
+import helpers
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -20,6 +25,7 @@ def readme_example(heading: str = "### As a library") -> str:
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
+@pytest.mark.slow
 def test_wheel_installs_and_runs_the_readme_example(tmp_path, data_root):
     run = lambda *cmd, **kw: subprocess.run(cmd, capture_output=True, text=True, **kw)
     src = tmp_path / "src"        # build from a copy: setuptools writes build/ beside the sources
@@ -47,20 +53,28 @@ def test_wheel_installs_and_runs_the_readme_example(tmp_path, data_root):
     Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
 
     code = readme_example()
-    assert code.count('"checkpoints/sdd"') == 1 and code.count('"../shared/data"') == 1
-    code = code.replace('"checkpoints/sdd"', repr(str(ROOT / "checkpoints" / "sdd")))
+    assert code.count('load_checkpoint("sdd")') == 1 and code.count('"../shared/data"') == 1
     code = code.replace('"../shared/data"', repr(data_root))
     code = ("import dpiu_jax.model as _m, pathlib\n"
             f"assert not str(pathlib.Path(_m.__file__)).startswith({str(ROOT)!r}), _m.__file__\n"
             + code + "\nprint('ok', pred.traj.shape)\n")
+    online = readme_example("### Online use")
+    assert online.count('Predictor.load("sdd")') == 1
+    online += "\nprint('ok', out.trajectories.shape)\n"
     work = tmp_path / "elsewhere"
     work.mkdir()
-    r = run(str(py), "-c", code, cwd=work)
-    assert r.returncode == 0, r.stderr[-3000:]
-    assert "ok (512, 20, 12, 2)" in r.stdout
-    online = readme_example("### Online use").replace('"checkpoints/sdd"', repr(str(ROOT / "checkpoints" / "sdd")))
-    r = run(str(py), "-c", online + "\nprint('ok', out.trajectories.shape)\n", cwd=work,
-            env={**os.environ, "DPIU_JAX_CACHE": str(tmp_path / "jax-cache")})
+    sdd = ROOT / "checkpoints" / "sdd"
+    files = {f"/m/sdd/{f.relative_to(sdd).as_posix()}": f.read_bytes()
+             for f in sdd.rglob("*") if f.is_file()}
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache"),
+           "DPIU_JAX_CACHE": str(tmp_path / "jax-cache")}
+    with helpers.local_server(files) as srv:
+        env["DPIU_MODELS_URL"] = srv.url + "/m"
+        r = run(str(py), "-c", code, cwd=work, env=env)
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert "ok (512, 20, 12, 2)" in r.stdout
+        assert len(srv.log) == len(files)               # fetched once, every file
+    r = run(str(py), "-c", online, cwd=work, env=env)     # the server is gone: the cache serves
     assert r.returncode == 0, r.stderr[-3000:]
     assert "ok (3, 20, 12, 2)" in r.stdout
 

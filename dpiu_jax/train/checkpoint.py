@@ -8,12 +8,14 @@ Layout of a workdir:
 """
 from __future__ import annotations
 
+import errno
 import functools
 import hashlib
 import json
 import os
 import importlib.metadata
 import platform
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +29,15 @@ from dpiu_jax.model_files import model_dir
 
 class CheckpointError(Exception):
     """A checkpoint that is missing, incomplete or incompatible with the code or config."""
+
+
+def _disk_full(e: BaseException) -> bool:
+    """Whether `e` (or what caused it) is a full disk: ENOSPC, or tensorstore's words for it."""
+    while e is not None:
+        if getattr(e, "errno", None) == errno.ENOSPC or "No space left on device" in str(e):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
 
 
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "orbax-checkpoint", "chex", "numpy", "dpiu-jax")
@@ -99,10 +110,28 @@ class Manager:
         meta = {**meta, CHECKSUMS: checksums(state)}
         # OCDBT data files of at most ~DATA_FILE_BYTES each (a larger single array still gets
         # its own file), so that no shipped checkpoint file grows with the bank size.
-        self._mngr.save(step, args=ocp.args.Composite(
-            state=ocp.args.PyTreeSave(state, ocdbt_target_data_file_size=DATA_FILE_BYTES),
-            meta=ocp.args.JsonSave(meta)), force=True)
-        self._mngr.wait_until_finished()
+        try:
+            self._mngr.save(step, args=ocp.args.Composite(
+                state=ocp.args.PyTreeSave(state, ocdbt_target_data_file_size=DATA_FILE_BYTES),
+                meta=ocp.args.JsonSave(meta)), force=True)
+            self._mngr.wait_until_finished()
+        except Exception as e:
+            if not _disk_full(e):
+                raise
+            self._disk_full_error(step, state)
+
+    def _disk_full_error(self, step: int, state: Any):
+        """Remove the half-written checkpoint and raise one line: where, how much is needed."""
+        for tmp in self.directory.glob(f"{step}.orbax-checkpoint-tmp*"):
+            shutil.rmtree(tmp, ignore_errors=True)
+        need = sum(np.asarray(a).nbytes for a in jax.tree.leaves(state)) / 2**20
+        free = shutil.disk_usage(self.directory).free / 2**20
+        last = self.latest()
+        kept = (f"the last good checkpoint ({self.directory}/{last}) is kept: free some space "
+                "and run the same command again to resume from it") if last is not None else \
+            "no checkpoint was written yet"
+        raise CheckpointError(f"the disk holding {self.directory} is full: checkpoint {step} "
+                              f"needs about {need:.1f} MiB, {free:.1f} MiB are free; {kept}")
 
     def restore(self, like: Any, step: int | None = None, numpy: bool = False
                 ) -> tuple[Any, dict]:

@@ -25,7 +25,7 @@ from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches, load_split
 from dpiu_jax.data.batching import batch_from_samples, epoch_batches, num_batches, padded_rows
 from dpiu_jax.data.samples import concatenate
-from dpiu_jax.train import checkpoint, parallel, stages
+from dpiu_jax.train import checkpoint, lock, parallel, stages
 
 VAL_MAX = 1024  # validation uses at most this many samples (an even, fixed subset)
 
@@ -141,6 +141,8 @@ class Trainer:
             raise ValueError(f"train.batch_size {cfg.train.batch_size} is not divisible by the "
                              f"{mesh.size} devices; use a multiple of {mesh.size}")
         self.workdir.mkdir(parents=True, exist_ok=True)
+        if self.main:                           # one training process per workdir
+            lock.acquire(self.workdir)
         self.train, self.val = load_training_data(cfg, data_root)
         self.log(f"[data] {cfg.data.dataset}: {len(self.train)} train samples, "
                  f"{len(self.val)} validation samples ({self.train.units})")
@@ -224,6 +226,12 @@ class Trainer:
 
     # ------------------------------------------------------------------------ the stages
     def run_all(self, only: str | None = None) -> dict:
+        try:
+            return self._run_all(only)
+        finally:
+            lock.release(self.workdir)
+
+    def _run_all(self, only: str | None) -> dict:
         for si, name in enumerate(stages.STAGES):
             if si < self.meta["stage"]:
                 continue

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The inclination's calibration for every shipped model (evaluate.py reports it by default):
+# validation -> results/calibration/<d>_val.{json,txt}, test -> results/models/<d>.{json,txt}
+# (the README's evaluate command; the kernel width is fitted on validation in both).
+#   bash scripts/calibration.sh [DATA_ROOT] [datasets...]
+set -euo pipefail
+ROOT=${1:-${DPIU_DATA:-../shared/data}}
+shift || true
+SETS=${*:-"eth hotel univ zara1 zara2 sdd apolloscape"}
+source "$(dirname "$0")/_common.sh"
+mkdir -p results/calibration results/models
+for d in $SETS; do
+  evaluate_to "$d" "checkpoints/$d" "results/calibration/${d}_val" --split val
+  evaluate_to "$d" "checkpoints/$d" "results/models/$d"
+done
