@@ -1,4 +1,5 @@
 # Two commands for a new user: `make demo` and `make test`. Each creates a venv first.
+# `make test` is the fast tier (a few minutes); `make test-all` adds the `slow` marker's tier.
 # PY picks the interpreter (default python3); its exact tested versions come from
 # requirements/py3XX.txt (pip constraints), e.g. `PY=python3.12 make test` -> .venv312.
 PY ?= python3
@@ -9,7 +10,7 @@ BIN := $(VENV)/bin
 CONSTRAINTS := $(firstword $(wildcard requirements/py$(PYVER).txt) $(if $(filter 313,$(PYVER)),requirements/py312.txt))
 PIP_C := $(if $(CONSTRAINTS),-c $(CONSTRAINTS))
 
-.PHONY: install install-test demo test bench clean
+.PHONY: install install-test demo test test-all bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -24,8 +25,14 @@ demo: install
 	$(BIN)/python train.py
 	$(BIN)/python evaluate.py --k 20
 
+# Both tiers run on two pytest workers (pytest-xdist), one test file per worker at a time.
+XDIST := -n 2 --dist loadfile
+
 test: install-test
-	$(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest tests -m "not slow" $(XDIST)
+
+test-all: install-test
+	$(BIN)/python -m pytest tests $(XDIST) --durations=15
 
 bench: install
 	$(BIN)/python benchmarks/run.py --dataset sdd --data-root $${DPIU_DATA:-../shared/data} --checkpoint checkpoints/sdd --json results/bench_sdd.json

@@ -21,7 +21,7 @@ def entry(name: str) -> dict:
     record = json.loads((ROOT / "results" / "models" / f"{name}.json").read_text())
     ade, fde = SDD_PROTOCOL if record["dataset"] == "sdd" else PROTOCOL
     return {"dataset": record["dataset"], "units": record["units"], "protocol": f"{ade} / {fde}",
-            "ade": round(record[ade], 4), "fde": round(record[fde], 4),
+            "ade": record[ade], "fde": record[fde],
             "bytes": sum(f.stat().st_size for f in files),
             "files": {f.relative_to(folder).as_posix(): hashlib.sha256(f.read_bytes()).hexdigest()
                       for f in files}}

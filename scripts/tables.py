@@ -181,10 +181,10 @@ def train_seeds_table():
 
 
 def tried_table():
-    """The previous shipped schedule (results/train_logs/previous/, session-1 checkpoints) against
-    the current checkpoints, test split, K = 20."""
+    """The first trained checkpoints (results/train_logs/previous/) against the shipped ones
+    (results/models/), test split, K = 20."""
     cur = load("models/*.json")
-    rows = ["| dataset | previous schedule: ADE_20 / FDE_20 | current: ADE_20 / FDE_20 | change | MemoNet |",
+    rows = ["| dataset | first checkpoints: ADE_20 / FDE_20 | shipped: ADE_20 / FDE_20 | change | MemoNet |",
             "|---|---|---|---|---|"]
     found = False
     for d in DATASETS:
@@ -299,35 +299,31 @@ def selection_table():
     return "\n".join(rows)
 
 def train_speed_table():
-    """Training samples/s per stage, the code before issue 15 and this code back to back on this
-    round's AMD machine (benchmarks/train_speed.py -> results/train_speed/sdd_amd.json), beside
-    the speed-up the same script measured on the earlier Intel machine (results/train_speed/sdd.json,
-    the code of 5e08b6d)."""
-    p, pi = Path("results/train_speed/sdd_amd.json"), Path("results/train_speed/sdd.json")
+    """Training samples/s per stage, the earlier trainer (--old) and this code (--new) back to
+    back on the benchmark machine (benchmarks/train_speed.py -> results/train_speed/sdd_amd.json)."""
+    p = Path("results/train_speed/sdd_amd.json")
     if not p.exists():
         return "(not generated yet: run benchmarks/train_speed.py)"
     r = json.loads(p.read_text())
-    intel = json.loads(pi.read_text())["speedup"] if pi.exists() else {}
     med = r["median_samples_per_second"]
     bs = {k: v.get("batch_size") for k, v in r["runs"]["new"][0].items()}
-    rows = ["| stage (SDD) | before issue 15, AMD (samples/s) | this code, AMD (samples/s) | speed-up, AMD | "
-            "speed-up, Intel (5e08b6d) | target (3x back to back) |",
-            "|---|---:|---:|---:|---:|---:|"]
+    rows = ["| stage (SDD) | earlier trainer (samples/s) | this code (samples/s) | speed-up | "
+            "3x the earlier trainer (samples/s) |",
+            "|---|---:|---:|---:|---:|"]
     for k in ("ae", "addr_warm", "addr", "gan"):
         if k in med["old"] and k in med["new"]:
-            iv = f"{intel[k]:.2f}x" if k in intel else "-"
-            rows.append(f"| {k} (batch {bs.get(k)} now, 256 before) | {med['old'][k]:.0f} | {med['new'][k]:.0f} | "
-                        f"{r['speedup'][k]:.2f}x | {iv} | {3 * med['old'][k]:.0f} |")
+            rows.append(f"| {k} (batch {bs.get(k)}; earlier 256) | {med['old'][k]:.0f} | {med['new'][k]:.0f} | "
+                        f"{r['speedup'][k]:.2f}x | {3 * med['old'][k]:.0f} |")
     if "frozen_features" in med["new"]:
         rows.append(f"| queries + candidates of the frozen encoders, once per stage | - | "
-                    f"{med['new']['frozen_features']:.0f} | | | |")
+                    f"{med['new']['frozen_features']:.0f} | | |")
     return "\n".join(rows)
 
 
 def recurrent_table():
     """Forward + backward ms of one GRU at the training shapes in six formulations, and the
-    generator's GRU before / after its input projections were hoisted
-    (benchmarks/profile_recurrent.py -> results/profile/recurrent.json)."""
+    generator's GRU as flax's nn.RNN over the broadcast input and with its input projections
+    computed once (benchmarks/profile_recurrent.py -> results/profile/recurrent.json)."""
     p = Path("results/profile/recurrent.json")
     if not p.exists():
         return "(not generated yet: run benchmarks/profile_recurrent.py)"
@@ -341,12 +337,12 @@ def recurrent_table():
         label = f"{what.replace('_', ' ')} [{shape.replace('x', ' x ')}], {width.replace('to', ' -> ')}"
         rows.append(f"| {label} | " + " | ".join(f"{row[f]:.1f}" for f in forms) + " |")
     g = r["generator_ms"]
-    rows += ["", "| generator GRU (ms) | nn.RNN over the broadcast input (before) | gru_constant_input (now) | same floats |",
+    rows += ["", "| generator GRU (ms) | nn.RNN over the broadcast input | gru_constant_input (used) | same floats |",
              "|---|---:|---:|---|"]
     for name, row in g.items():
         rows.append(f"| {name.replace('_', ' ')} | {row['nn_rnn_broadcast']:.1f} | {row['gru_constant_input']:.1f} | {row['same_floats']} |")
     st = r["gan_step_ms"]
-    rows += ["", "| cGAN step piece, batch 256 (ms) | now |", "|---|---:|"]
+    rows += ["", "| cGAN step piece, batch 256 | ms |", "|---|---:|"]
     rows += [f"| {k.replace('_', ' ')} | {val:.1f} |" for k, val in st.items()]
     return "\n".join(rows)
 
@@ -416,49 +412,28 @@ def bench_table():
     return "\n".join(rows)
 
 
-# MemoNet's released code run on this machine with the short schedule's budget and split,
-# checkpoints chosen on validation (issue 15: ADE of the FDE-best / minFDE_20, SDD test, pixels)
-MEMONET_CODE_EQUAL_BUDGET = {"sdd": (9.57, 14.14)}
-
-
 def headline_table():
-    """The README's one table: the shipped models (results/models/) beside the long-schedule
-    ones (results/models_long/: trained, evaluated on test for the record, shipped only where
-    validation preferred them, in which case results/models_short/ keeps the short one), the
-    DPIU and MemoNet papers, MemoNet's code at the short budget on this machine, and constant
-    velocity; test splits."""
+    """The README's one table: the shipped models (results/models/) beside the DPIU and MemoNet
+    papers and constant velocity (results/baselines/); test splits."""
     recs, cv = load("models/*.json"), load("baselines/cv_*.json")
-    short, long_ = load("models_short/*.json"), load("models_long/*.json")
-    rows = ["| dataset | units | test agents | short schedule | long schedule | DPIU paper | MemoNet paper "
-            "| MemoNet's code, short budget, this project's Intel Xeon | constant velocity, K = 1 |",
-            "|---|---|---:|---|---|---|---|---|---|"]
+    rows = ["| dataset | units | test agents | dpiu-jax, shipped model | DPIU paper | MemoNet paper "
+            "| constant velocity, K = 1 |",
+            "|---|---|---:|---|---|---|---|"]
     pair = lambda af: f"{af[0]:.2f} / {af[1]:.2f}"
     fmt = lambda r: "{:.3f} / {:.3f}".format(*headline(r))
     for d in DATASETS:
         r, c = recs.get(d), cv.get(d)
-        if d in short:
-            s_cell, l_cell = fmt(short[d]), fmt(r) + " (shipped)"
-        else:
-            s_cell = fmt(r) + " (shipped)" if r else "-"
-            l_cell = fmt(long_[d]) + " (not shipped: worse on validation)" if d in long_ else "not trained yet"
         n = r["n"] if r else (c["n"] if c else "")
         units = (r or c or {}).get("units", "")
         cvc = f"{c['minADE_1']:.3f} / {c['minFDE_1']:.3f}" if c else "-"
-        mc = pair(MEMONET_CODE_EQUAL_BUDGET[d]) if d in MEMONET_CODE_EQUAL_BUDGET else "-"
-        rows.append(f"| {d} | {units} | {n} | {s_cell} | {l_cell} | {pair(PAPER[d])} | "
-                    f"{pair(MEMONET[d]) if d in MEMONET else '-'} | {mc} | {cvc} |")
+        rows.append(f"| {d} | {units} | {n} | {fmt(r) if r else 'not evaluated yet'} | {pair(PAPER[d])} | "
+                    f"{pair(MEMONET[d]) if d in MEMONET else '-'} | {cvc} |")
     if all(d in recs for d in ETH):
-        avg = lambda rs: "{:.3f} / {:.3f}".format(*(sum(headline(rs[d])[i] for d in ETH) / 5 for i in (0, 1)))
+        avg = "{:.3f} / {:.3f}".format(*(sum(headline(recs[d])[i] for d in ETH) / 5 for i in (0, 1)))
         cva = (f"{sum(cv[d]['minADE_1'] for d in ETH) / 5:.3f} / {sum(cv[d]['minFDE_1'] for d in ETH) / 5:.3f}"
                if all(d in cv for d in ETH) else "-")
-        l_avg = (avg({d: long_.get(d) for d in ETH}) if all(d in long_ for d in ETH)
-                 else f"shipped mix: {avg(recs)}" if any(d in short for d in ETH) else "-")
-        rows.append(f"| ETH-UCY average | m | | {avg({d: short.get(d, recs[d]) for d in ETH})} | {l_avg} "
-                    f"| 0.18 / 0.32 | 0.21 / 0.35 | - | {cva} |")
+        rows.append(f"| ETH-UCY average | m | | {avg} | 0.18 / 0.32 | 0.21 / 0.35 | {cva} |")
     return "\n".join(rows)
-
-
-PECNET_TESTSET_SECONDS = 1.47   # issue 14: PECNet's own code on this machine and test set (not re-run here)
 
 
 def _bench(path):
@@ -471,46 +446,39 @@ def _slowest(comp):
 
 
 def perf_table():
-    """The README's performance headline: results/bench_sdd.json beside the previous
-    benchmark (results/bench_sdd_before.json); docs/performance.md has the full table."""
-    b, old = _bench("results/bench_sdd.json"), _bench("results/bench_sdd_before.json")
+    """The README's performance headline from results/bench_sdd.json (make bench);
+    docs/performance.md has the full table."""
+    b = _bench("results/bench_sdd.json")
     if b is None:
         return "(not generated yet: run make bench)"
-    lat = lambda r: "{:.1f} / {:.1f}".format(r["latency_ms_batch1_median"], r["latency_ms_batch1_p90"])
-    test = lambda r: "{:.2f}".format(r["testset_seconds"])
-    aps = lambda r: "{:.0f}".format(r["agents_per_second"])
-    comp = lambda r: "{:.1f}".format(_slowest(r["compile_seconds"]))
-    prev = lambda f: f(old) if old else "-"
-    def first(r):
-        fc = (r or {}).get("first_call_seconds") or {}
-        return "{:.1f} / {:.1f}".format(fc["cold"], fc["warm"]) if fc else "-"
-    rows = [f"| {b['dataset'].upper()} {b['split']} split, K = {b['k']}, `{b['checkpoint']}` | now | previous | target |",
-            "|---|---:|---:|---:|",
-            f"| batch-1 latency, median / p90 (ms) | {lat(b)} | {prev(lat)} | ≤ 6.5 |",
-            f"| whole test set, {b['agents']} agents in batches of {b['eval_batch_size']} (s) | {test(b)} | "
-            f"{prev(test)} | ≤ 3 (PECNet's code: {PECNET_TESTSET_SECONDS}) |",
-            f"| agents per second | {aps(b)} | {prev(aps)} | |",
-            f"| first prediction from a fresh process, cold / warm compilation cache (s) | {first(b)} | {first(old)} | warm ≤ 2 |",
-            f"| compilation, slowest function (s) | {comp(b)} | {prev(comp)} | |"]
+    fc = b.get("first_call_seconds") or {}
+    first = "{:.1f} / {:.1f}".format(fc["cold"], fc["warm"]) if fc else "-"
+    rows = [f"| {b['dataset'].upper()} {b['split']} split, K = {b['k']}, `{b['checkpoint']}` | value |",
+            "|---|---:|",
+            "| batch-1 latency, median / p90 (ms) | {:.1f} / {:.1f} |".format(
+                b["latency_ms_batch1_median"], b["latency_ms_batch1_p90"]),
+            f"| whole test set, {b['agents']} agents in batches of {b['eval_batch_size']} (s) | {b['testset_seconds']:.2f} |",
+            f"| agents per second | {b['agents_per_second']:.0f} |",
+            f"| first prediction from a fresh process, cold / warm compilation cache (s) | {first} |",
+            f"| compilation, slowest function (s) | {_slowest(b['compile_seconds']):.1f} |"]
     m = b.get("machine") or {}
     if m:
         rows.append(f"| machine | {m.get('cpu', '?')}, {m.get('usable_cores', m.get('cores', '?'))} cores, "
-                    f"{m.get('backend', '?')}, jax {m.get('jax', '?')}, Python {m.get('python', '?')} | | |")
+                    f"{m.get('backend', '?')}, jax {m.get('jax', '?')}, Python {m.get('python', '?')} |")
     return "\n".join(rows)
 
 
 def profile_table():
-    """Per-piece times of the pipeline (benchmarks/profile.py), before and after this round."""
-    now, old = _bench("results/profile/sdd.json"), _bench("results/profile/sdd_before.json")
+    """Per-piece times of the pipeline (benchmarks/profile.py -> results/profile/sdd.json)."""
+    now = _bench("results/profile/sdd.json")
     if now is None:
         return "(not generated yet: run benchmarks/profile.py)"
-    rows = ["| piece (SDD, `checkpoints/sdd`) | batch 512, before (ms) | batch 512, now (ms) | batch 1, before (ms) | batch 1, now (ms) |",
-            "|---|---:|---:|---:|---:|"]
-    o = (old or {}).get("ms", {})
+    rows = ["| piece (SDD, `checkpoints/sdd`) | batch 512 (ms) | batch 1 (ms) |",
+            "|---|---:|---:|"]
     n = now["ms"]
-    cell = lambda d, b, name: f"{d[f'batch_{b}'][name]:.2f}" if name in d.get(f"batch_{b}", {}) else "-"
+    cell = lambda b, name: f"{n[f'batch_{b}'][name]:.2f}" if name in n.get(f"batch_{b}", {}) else "-"
     for name in n["batch_512"]:
-        rows.append(f"| {name} | {cell(o, 512, name)} | {cell(n, 512, name)} | {cell(o, 1, name)} | {cell(n, 1, name)} |")
+        rows.append(f"| {name} | {cell(512, name)} | {cell(1, name)} |")
     return "\n".join(rows)
 
 
@@ -575,7 +543,7 @@ def compact_table():
     recs = load("compact/*.json")
     if not recs:
         return "(not generated yet: run experiments/compact_banks.py)"
-    rows = ["| dataset | bank rows | today (MB) | float16, valid rows only (MB) | int8 + row scale (MB) | int8: change of ADE / FDE (headline protocol) |",
+    rows = ["| dataset | bank rows | as stored (MB) | float16, valid rows only (MB) | int8 + row scale (MB) | int8: change of ADE / FDE (headline protocol) |",
             "|---|---:|---:|---:|---:|---|"]
     for d in DATASETS:
         if d not in recs:

@@ -16,3 +16,14 @@ def data_root() -> str:
     if not _DATA.is_dir():
         pytest.skip(f"benchmark data not found at ../shared/data: {_DATA} does not exist")
     return str(_DATA)
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory):
+    """One tiny training (configs/test.py on the synthetic data, every stage, exported), shared
+    by every test that needs a trained model."""
+    import helpers
+    from dpiu_jax.train import loop
+    wd = tmp_path_factory.mktemp("trained")
+    loop.train_and_evaluate(helpers.tiny_config(), wd, progress=False, log=lambda *_: None)
+    return wd

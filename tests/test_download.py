@@ -251,6 +251,7 @@ def test_missing_pandas_is_one_clear_message(server, world, tmp_path, capsys, mo
 
 
 @pytest.mark.skipif(not HAS_PANDAS, reason="pandas not installed")
+@pytest.mark.slow
 def test_real_pickle_gives_the_shared_text_files(data_root):
     base = Path(data_root) / "sdd"
     texts = download.trajnet_texts(base / "trajnet_pixels/test_trajnet.pkl")
@@ -289,6 +290,7 @@ def test_manifest_matches_shared_data(data_root):
             assert hashlib.sha256((root / ds / rel).read_bytes()).hexdigest() == digest, rel
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dataset", DATASETS)
 def test_reference_copy_through_local_mirror(server, data_root, tmp_path, capsys, monkeypatch,
                                              dataset):

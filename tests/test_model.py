@@ -32,7 +32,8 @@ def _cfg_for(dataset):
     return config_lib.replace(cfg, **{"data.dataset": dataset})
 
 
-@pytest.mark.parametrize("dataset", DATASETS)
+@pytest.mark.parametrize("dataset", [d if d == "synthetic" else pytest.param(d, marks=pytest.mark.slow)
+                                     for d in DATASETS])
 def test_forward_on_every_dataset_layout(dataset, request):
     cfg = _cfg_for(dataset)
     root = None if dataset == "synthetic" else request.getfixturevalue("data_root")
@@ -67,6 +68,7 @@ def test_predict_ignores_the_future_and_does_not_retrace():
             np.testing.assert_array_equal(x, y)
 
 
+@pytest.mark.slow
 def test_memonet_output_scales_the_offsets_by_the_speed_scale_once_more():
     """data.scale.memonet_output: world predictions = origin + s * (default - origin), with s
     the per-sample scale (a constant here), for trajectories and intentions alike."""
@@ -83,6 +85,25 @@ def test_memonet_output_scales_the_offsets_by_the_speed_scale_once_more():
     np.testing.assert_allclose(np.asarray(got.intentions), o[:, None] + 0.8 * (np.asarray(ref.intentions) - o[:, None]),
                                rtol=1e-5, atol=1e-5)
     np.testing.assert_array_equal(np.asarray(got.probs), np.asarray(ref.probs))
+
+
+def test_output_frame_applies_the_speed_scale_once_more_only_under_memonet_output():
+    """The frame behind `model.predict`'s world outputs: origin + s * (offset in the
+    normalised frame's world image), by hand, for s = 0.8 and a random rotation."""
+    from dpiu_jax.transforms import Frame, to_world
+    base = config_lib.replace(tiny_config(), **{"data.scale": config_lib.ScaleConfig("constant", 0.0, 0.8)})
+    memo = config_lib.replace(base, **{"data.scale.memonet_output": True})
+    rng = np.random.default_rng(2)
+    a = rng.uniform(0, 6.3, 3)
+    rot = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
+    frame = Frame(jnp.asarray(rng.normal(size=(3, 2)), jnp.float32), jnp.asarray(rot, jnp.float32),
+                  jnp.full((3,), 0.8, jnp.float32))
+    x = jnp.asarray(rng.normal(size=(3, 5, 2)), jnp.float32)
+    assert model.output_frame(frame, base) is frame
+    o = np.asarray(frame.origin)[:, None]
+    ref = np.asarray(to_world(x, frame))
+    np.testing.assert_allclose(np.asarray(to_world(x, model.output_frame(frame, memo))),
+                               o + 0.8 * (ref - o), rtol=1e-5, atol=1e-6)
 
 
 def test_invalid_bank_items_are_never_retrieved():

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 N_PROC, LOCAL_DEV, STEPS, TIMEOUT = 2, 2, 3, 420
 

@@ -1,6 +1,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from dpiu_jax.nn import Addresser, Generator, IntentionNet, SocialEncoder, STEncoder, cosine
 
@@ -125,6 +126,7 @@ def test_fused_decode_dest_matches_module_decode():
         np.testing.assert_allclose(got, want[:1, :2], rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_fused_social_encoder_matches_the_linen_module():
     """`SocialEncoder(fused=True)` (row-split first layers, target-only last round) equals the
     literal module on the same parameters, values and gradients, for 0-2 rounds, with
@@ -145,6 +147,7 @@ def test_fused_social_encoder_matches_the_linen_module():
             np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_packed_neighbours_give_the_dense_social_features():
     """`nbr_fraction` packs the valid neighbours before their trajectory encoder and
     `pair_fraction` the valid pairs before the edge MLP; the output equals the dense fused and

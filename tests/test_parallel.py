@@ -72,6 +72,7 @@ def _worker() -> dict:
             "n_params": int(p1.size), "sharding": info}
 
 
+@pytest.mark.slow
 def test_mesh_matches_single_device():
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={N_DEV}",
                JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))

@@ -87,6 +87,7 @@ def sdd(data_root, tmp_path_factory):
         cc.reset_cache()
 
 
+@pytest.mark.slow
 def test_sdd_equals_model_predict_and_padding_changes_no_row(sdd):
     p, b, ref = sdd
     out = p.predict(b.obs, b.nbr, b.nbr_mask, k=20, key=jax.random.key(7))
@@ -109,6 +110,7 @@ def test_sdd_equals_model_predict_and_padding_changes_no_row(sdd):
     assert dict(p.traces) == {(8, 20): 1}
 
 
+@pytest.mark.slow
 def test_one_trace_per_bucket_and_chunks_of_512():
     p = _tiny_predictor()
     k, t_obs, n_nbr = 6, p.cfg.data.t_obs, p.cfg.data.max_neighbors
@@ -191,6 +193,7 @@ def program_cache(tmp_path):
         cc.reset_cache()
 
 
+@pytest.mark.slow
 def test_programs_are_traced_once_per_machine_and_give_the_same_bits(program_cache):
     """A second Predictor (as a new process would) runs the program the first one exported,
     without tracing, bit for bit (that the exported program equals jax.jit(model.predict):
@@ -218,6 +221,7 @@ def test_programs_are_traced_once_per_machine_and_give_the_same_bits(program_cac
     assert not list(program_cache.glob(".*tmp"))                  # nothing half-written left
 
 
+@pytest.mark.slow
 def test_prepared_models_are_read_back_bit_for_bit_and_never_hide_damage(program_cache, tmp_path,
                                                                          monkeypatch):
     """`compile_cache.prepared_model` (`Predictor.load`, evaluate.py): the first load writes the

@@ -85,6 +85,7 @@ def test_restarts_keep_the_run_of_lowest_objective(method):
     np.testing.assert_allclose(np.asarray(best_c), np.asarray(runs[int(np.argmin(objs))]), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_temperature_is_a_rescaling_of_the_scale_weights_and_variants_run_in_the_chain():
     """With omega applied in the merge only, scores / T give exactly the chain of omega / T
     (halving is exact in floating point); the selection variants give K finite intentions with

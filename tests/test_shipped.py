@@ -55,6 +55,7 @@ def test_shipped_checkpoints_record_checksums():
         assert checkpoint.CHECKSUMS in meta_files[0].read_text(), d
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_checkpoint_loads_and_predicts(name, data_root):
     cfg, params, banks, meta = load_checkpoint(ROOT / "checkpoints" / name)

@@ -17,13 +17,6 @@ def _leaves(tree):
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    wd = tmp_path_factory.mktemp("run")
-    loop.train_and_evaluate(tiny_config(), wd, progress=False, log=lambda *_: None)
-    return wd
-
-
 def test_train_then_evaluate_end_to_end(trained):
     cfg, params, banks, meta = evaluation.load_checkpoint(trained)
     assert cfg == tiny_config()
@@ -108,6 +101,7 @@ class _Stop(Exception):
     pass
 
 
+@pytest.mark.slow
 def test_resume_after_interruption_matches_uninterrupted(trained, tmp_path, monkeypatch):
     original = loop.Trainer.save
     calls = {"n": 0}
@@ -149,6 +143,7 @@ def _run(*args):
     return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_cli_errors_are_one_clear_line(tmp_path):
     r = _run("evaluate.py", "--dataset", "eth", "--data-root", str(tmp_path), "--baseline", "constant-velocity")
     assert r.returncode == 2 and "error:" in r.stderr and "Traceback" not in r.stderr
@@ -158,6 +153,7 @@ def test_cli_errors_are_one_clear_line(tmp_path):
     assert r.returncode == 2 and "no config" in r.stderr
 
 
+@pytest.mark.slow
 def test_cli_baseline_json(tmp_path):
     out = tmp_path / "cv.json"
     r = _run("evaluate.py", "--dataset", "synthetic", "--baseline", "constant-velocity", "--k", "1", "20",
@@ -169,6 +165,7 @@ def test_cli_baseline_json(tmp_path):
     assert rec["n"] == 720 and rec["minADE_1"] == rec["minADE_20"]
 
 
+@pytest.mark.slow
 def test_reexport_with_intent_settings_copies_networks_and_banks(trained, tmp_path):
     """scripts/export_banks.py with only intent.* overrides: every array is copied bit for bit,
     only the recorded inference settings change; a training setting is refused clearly."""
@@ -206,6 +203,7 @@ def test_checkpoint_data_files_stay_small(tmp_path):
         np.testing.assert_array_equal(np.asarray(got[k]), np.asarray(state[k]))
 
 
+@pytest.mark.slow
 def test_patience_stops_a_stage_and_keeps_its_best(tmp_path):
     """With train.patience = 2, a stage whose validation scores run 5, 4, 4.5, 4.6, ... stops
     after epoch 4 (two epochs past the best, epoch 2) and keeps epoch 2's state."""
@@ -225,6 +223,7 @@ def test_patience_stops_a_stage_and_keeps_its_best(tmp_path):
     assert tr.meta["best"]["ae"] == 4.0 and tr.meta["best_epoch"]["ae"] == 2
 
 
+@pytest.mark.slow
 def test_precomputed_frozen_features_give_the_same_addresser_and_gan_steps(trained):
     """The trainer's per-split `Frozen` rows (queries + candidates computed once) give the
     same addresser and cGAN updates as steps that encode and retrieve themselves."""
@@ -341,6 +340,7 @@ def _fill_disk_at(monkeypatch, nth: int):
     monkeypatch.setattr(checkpoint.Manager, "save", save)
 
 
+@pytest.mark.slow
 def test_a_full_disk_is_one_line_and_the_resume_stays_exact(trained, tmp_path, monkeypatch):
     _fill_disk_at(monkeypatch, 4)
     with pytest.raises(checkpoint.CheckpointError) as e:
