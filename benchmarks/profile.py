@@ -21,8 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 def timed(fn, *args, calls=10):
     """(median ms of `calls` calls after compilation and one warm-up, the output): the
-    benchmark's own helpers (`dpiu_jax.bench`)."""
-    from dpiu_jax.bench import _compile, _pct, _times
+    benchmark's own helpers (`benchmarks/bench.py`)."""
+    from bench import _compile, _pct, _times
     c, _ = _compile(fn, *args)
     return 1e3 * _pct(_times(c, args, calls, warmup=1), 50), c(*args)
 

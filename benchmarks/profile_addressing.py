@@ -32,7 +32,7 @@ def main(argv=None):
     import jax.numpy as jnp
 
     from dpiu_jax import memory, model
-    from dpiu_jax.bench import machine_info, median_ms
+    from bench import machine_info, median_ms
     from dpiu_jax.nn import Addresser, cosine
 
     d = 64

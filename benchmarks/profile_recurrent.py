@@ -109,7 +109,7 @@ def main(argv=None):
     import numpy as np
 
     from dpiu_jax import configs, model
-    from dpiu_jax.bench import machine_info, median_ms
+    from bench import machine_info, median_ms
     from dpiu_jax.nn.gan import gru_constant_input, score_continuations
     from dpiu_jax.train.stages import masked_mean
 

@@ -29,7 +29,7 @@ def main(argv=None):
     import jax
     import jax.numpy as jnp
 
-    from dpiu_jax.bench import median_ms
+    from bench import median_ms
 
     from dpiu_jax.nn import encoders as E
     from dpiu_jax.nn.intention import IntentionNet

@@ -1,9 +1,9 @@
-"""Training throughput of two code versions, back to back (issue 15, item 2).
+"""Training throughput of two code versions, back to back.
 
     python benchmarks/train_speed.py --old /tmp/old --new . --json results/train_speed/sdd.json
 
 `--old` / `--new` are checkouts (e.g. `git worktree add /tmp/old <rev>`). Each is measured in
-its own fresh process with its own `dpiu_jax.bench.bench_train` (the stage steps as its trainer
+its own fresh process with its own `bench.bench_train` (benchmarks/bench.py; older code: dpiu_jax/bench.py) (the stage steps as its trainer
 calls them, real SDD training batches, the shipped SDD autoencoders and training-size banks built
 from them), alternating old / new `--repeats` times; the record keeps every run and the median.
 The new code runs with the dataset config's training settings (encoder flags, batch sizes), the
@@ -22,7 +22,12 @@ from pathlib import Path
 WORKER = r'''
 import json, sys
 sys.path.insert(0, sys.argv[1])
-from dpiu_jax import bench, evaluation
+try:
+    from dpiu_jax import bench                      # older code: the harness inside the package
+except ImportError:
+    sys.path.insert(0, sys.argv[1] + "/benchmarks")
+    import bench
+from dpiu_jax import evaluation
 from dpiu_jax.data import load_split
 from dpiu_jax.train import loop
 cfg, params, _, _ = evaluation.load_checkpoint(sys.argv[2])

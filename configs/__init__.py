@@ -1,7 +1,7 @@
 """Per-dataset configs: `configs/<name>.py` defines `get_config() -> dpiu_jax.config.Config`.
 
-In a checkout this folder is the package `configs`; an installed wheel carries it as
-`dpiu_jax.configs` (pyproject.toml), so the files import their helpers relatively.
+This folder is the package `dpiu_jax.configs` (pyproject.toml maps it), in an editable
+install of a checkout and in the wheel alike: `from dpiu_jax import configs`.
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The command lines: `dpiu-train` / `python train.py`, `dpiu-evaluate` / `python evaluate.py`,
-`dpiu-bench` / `python benchmarks/run.py`, and the error reporting they share."""
+and the error reporting they share."""
 from __future__ import annotations
 
 import argparse
@@ -10,7 +10,7 @@ from pathlib import Path
 
 from dpiu_jax import compile_cache
 from dpiu_jax.data import DataError
-from dpiu_jax.train.checkpoint import CheckpointError
+from dpiu_jax.checkpoint import CheckpointError
 
 
 @contextmanager
@@ -35,11 +35,8 @@ def clear_errors():
 
 
 def load_config(name_or_path: str):
-    """A dataset config from the checkout's `configs/` or, in an installed wheel, `dpiu_jax.configs`."""
-    try:
-        from dpiu_jax import configs
-    except ImportError:
-        import configs
+    """A dataset config by name (`configs/<name>.py`, the package `dpiu_jax.configs`) or path."""
+    from dpiu_jax import configs
     return configs.load(name_or_path)
 
 
@@ -174,10 +171,3 @@ def evaluate_main(argv=None):
         print(evaluation.format_line(dataset, args.split, len(samples), units, args.k, result))
         if args.json:
             evaluation.write_json(args.json, record)
-
-
-
-def bench_main(argv=None):
-    compile_cache.enable()
-    from dpiu_jax.bench import main
-    main(argv)

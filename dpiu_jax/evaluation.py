@@ -13,7 +13,7 @@ import numpy as np
 from dpiu_jax import baselines, compile_cache, memory, metrics, model
 from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches
-from dpiu_jax.train import checkpoint, loop
+from dpiu_jax import checkpoint
 
 EVAL_BATCH = 512
 
@@ -31,7 +31,7 @@ def load_checkpoint(path, cfg_override: Config | None = None):
     if cfg_override is not None:   # the given config's (an incompatible checkpoint fails to restore)
         full = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
         like = {k: v for k, v in full.items() if k in like}   # older checkpoints hold "disc" too
-    empty = jax.eval_shape(functools.partial(loop.empty_banks, cfg, exported=True))
+    empty = jax.eval_shape(functools.partial(model.empty_banks, cfg, exported=True))
     params, banks, meta = checkpoint.load_model(path, like, empty, cfg.memory.store_dtype)
     # host-side decoding and trimming, then one transfer (eager jnp ops would each compile)
     params, banks = jax.device_put((params, tuple(memory.trim(b) for b in banks)))

@@ -41,6 +41,15 @@ def modules(cfg: Config) -> Modules:
                    Discriminator(m.disc_hidden))
 
 
+def empty_banks(cfg: Config, exported: bool = False) -> tuple:
+    """Zero banks of the training-time shape, or (`exported`) of an exported model's."""
+    f, cap = cfg.model.feat_dim, cfg.memory.capacity
+    if exported and cfg.memory.export_capacity:
+        cap = cfg.memory.export_capacity
+    return tuple(memory.Bank(jnp.zeros((cap, 2 * f)), jnp.zeros((cap, f)), jnp.zeros((cap, 2)),
+                             jnp.zeros((cap, 2)), jnp.zeros((cap,), bool)) for _ in cfg.model.windows)
+
+
 def scale_inputs(inputs: Inputs, window: int) -> Inputs:
     """The last `window` observed steps of target and neighbours (eq. 1, method-notes A1)."""
     return Inputs(inputs.past[:, -window:], inputs.nbr[:, :, -window:], inputs.nbr_mask)
@@ -195,6 +204,6 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
     return modules(cfg).disc.apply(params["disc"], jnp.concatenate([past, fut], 1))
 
 
-__all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "encode",
+__all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
            "prepare_banks", "coarse_intentions",
            "generate", "predict", "candidates", "output_frame", "intention_points", "discriminate", "cosine"]

@@ -3,7 +3,7 @@
     from dpiu_jax import Predictor
     p = Predictor.load("sdd")            # a shipped model's name, or a path
     out = p.predict(past, neighbours, neighbour_mask, k=20, key=jax.random.key(0))
-    out.trajectories, out.intentions, out.probabilities     # [N, k, T_pred, 2], [N, k, 2], [N, k]
+    out.traj, out.intentions, out.probs     # [N, k, T_pred, 2], [N, k, 2], [N, k]: world units
 
 Agents are padded to fixed batch sizes (`BUCKETS`), so each (bucket, k) is traced and
 compiled once per Predictor; more than `BUCKETS[-1]` agents run as chunks of that size.
@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import collections
 import os
-from typing import NamedTuple
 
 import jax
 import numpy as np
 
 from dpiu_jax import compile_cache as _cache
-from dpiu_jax.batch import Batch
+from dpiu_jax.batch import Batch, Prediction
 from dpiu_jax.memory import ReadyBank
 
 BUCKETS = (1, 8, 64, 512)
@@ -37,14 +36,6 @@ def load_prepared(path: str | os.PathLike):
         cfg, params, banks, meta = load_checkpoint(path)
         return cfg, params, ready_banks(params, banks, cfg), meta
     return _cache.prepared_model(path, build)
-
-
-class Forecast(NamedTuple):
-    """trajectories: [N, k, T_pred, 2] and intentions: [N, k, 2] in world units;
-    probabilities: [N, k], summing to 1 per agent, descending."""
-    trajectories: np.ndarray
-    intentions: np.ndarray
-    probabilities: np.ndarray
 
 
 def select_neighbours(past: np.ndarray, nbr: np.ndarray, mask: np.ndarray, n: int):
@@ -119,7 +110,7 @@ class Predictor:
         return cls(*load_prepared(path))
 
     def predict(self, past, neighbours=None, neighbour_mask=None, *, k: int = 20,
-                key: jax.Array | None = None) -> Forecast:
+                key: jax.Array | None = None) -> Prediction:
         """K futures per agent, in the units of the dataset files (meters or pixels).
 
         Args:
@@ -133,7 +124,9 @@ class Predictor:
             `BUCKETS[-1]` agents uses `key` for c = 0, else `jax.random.fold_in(key, c)`
             (`evaluation.predict_split` folds in every batch index, 0 included).
         Returns:
-          `Forecast` of numpy arrays: [N, k, T_pred, 2], [N, k, 2], [N, k].
+          `batch.Prediction` (what `model.predict` returns) of numpy arrays: traj
+          [N, k, T_pred, 2] and intentions [N, k, 2] in world units, probs [N, k] (summing to 1
+          per agent, descending).
         """
         d = self.cfg.data
         self.cfg.intent.check_k(k)
@@ -163,7 +156,7 @@ class Predictor:
             kc = key if c == 0 else jax.random.fold_in(key, c)
             outs.append((m, self._predict(self.params, self.banks, batch, kc, k=int(k))))
         if not outs:
-            return Forecast(np.zeros((0, k, d.t_pred, 2), np.float32),
-                            np.zeros((0, k, 2), np.float32), np.zeros((0, k), np.float32))
+            return Prediction(np.zeros((0, k, d.t_pred, 2), np.float32),
+                              np.zeros((0, k, 2), np.float32), np.zeros((0, k), np.float32))
         cat = lambda i: np.concatenate([np.asarray(o[i])[:m] for m, o in outs])
-        return Forecast(cat(0), cat(1), cat(2))
+        return Prediction(cat(0), cat(1), cat(2))

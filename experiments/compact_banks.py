@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 from dpiu_jax.data import load_split  # noqa: E402
 from dpiu_jax.evaluation import evaluate_model, load_checkpoint  # noqa: E402
-from dpiu_jax.train import checkpoint  # noqa: E402
+from dpiu_jax import checkpoint  # noqa: E402
 
 
 def int8_rows(x):

@@ -40,7 +40,8 @@ def main():
     from dpiu_jax import config as config_lib
     from dpiu_jax import evaluation, model
     from dpiu_jax.data import load_split
-    from dpiu_jax.train import checkpoint, loop, stages
+    from dpiu_jax import checkpoint
+    from dpiu_jax.train import loop, stages
 
     cfg, params, _, _ = evaluation.load_checkpoint(args.checkpoint)
     val = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)

@@ -35,9 +35,9 @@ def main():
     with clear_errors():
         import numpy as np
 
+        from dpiu_jax import checkpoint, evaluation, model
         from dpiu_jax import config as config_lib
-        from dpiu_jax import evaluation
-        from dpiu_jax.train import checkpoint, loop
+        from dpiu_jax.train import loop
 
         overrides = config_lib.parse_overrides(args.set)
         for k in overrides:
@@ -45,7 +45,7 @@ def main():
                 raise ValueError(f"--set {k}: only memory.export_*, memory.store_dtype and "
                                  "intent.* settings can change without retraining")
         if args.dataset:
-            import configs
+            from dpiu_jax import configs
             ref = configs.load(args.dataset)
             overrides.update({"memory.export_augment": ref.memory.export_augment,
                               "memory.export_capacity": ref.memory.export_capacity,
@@ -81,7 +81,7 @@ def main():
                 raise ValueError(f"scale {r}: the bank holds fewer items than the prefilter")
         # load_checkpoint trimmed the padding; a model checkpoint holds banks of the full size
         from dpiu_jax import memory
-        full = loop.empty_banks(cfg, exported=True)
+        full = model.empty_banks(cfg, exported=True)
         new_banks = tuple(memory.pad(b, f.valid.shape[0]) for b, f in zip(new_banks, full))
         meta = dict(meta, config=config_lib.to_dict(cfg),
                     exported_from=str(args.checkpoint), export_banks=msgs)

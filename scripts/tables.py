@@ -162,7 +162,7 @@ def train_seeds_table():
     """Mean ± std over training seeds of the short schedule: the configured seed's short model
     (results/models_short/<d>.json once a long-schedule model ships, else results/models/) plus
     results/train_seeds/<d>_seed*.json."""
-    import configs
+    from dpiu_jax import configs
     rows = ["| dataset | training seeds | ADE_20 mean ± std | FDE_20 mean ± std | per seed (ADE / FDE) |",
             "|---|---|---|---|---|"]
     found = False
@@ -208,7 +208,7 @@ def bank_table():
     """Validation minFDE_20 against the memory: banks from part of the training samples
     (results/explore/bank_size_<d>.jsonl) and banks doubled with transformed copies
     (bank_augment_<d>.jsonl), both rebuilt around the same trained networks."""
-    import configs
+    from dpiu_jax import configs
     cols = [("fraction", 0.25), ("fraction", 0.5), ("fraction", 0.75), ("aug", ("reverse",)),
             ("aug", ("mirror",)), ("aug", ("reverse", "mirror"))]
     rows = ["| dataset | all training samples | 25 % | 50 % | 75 % | + reversed | + mirrored | + both | shipped bank |",
@@ -239,7 +239,7 @@ TUNE = [("base", "paper (L^r 320/400/480, ω 0.8/0.7/0.6)"), ("w10", "ω × 10")
 def tune_table():
     """Validation minFDE_20 of the shipped ETH-UCY models under the inference variants of
     experiments/tune_inference.sh (results/explore/tune/<d>_<variant>.json)."""
-    import configs
+    from dpiu_jax import configs
     rows = ["| dataset | " + " | ".join(name for _, name in TUNE) + " | shipped |",
             "|---|" + "---:|" * len(TUNE) + "---|"]
     runs = {v: load(f"explore/tune/*_{v}.json") for v, _ in TUNE}

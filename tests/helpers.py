@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import configs  # noqa: E402
+from dpiu_jax import configs
 from dpiu_jax.batch import Batch  # noqa: E402
 
 

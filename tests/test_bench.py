@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 TRAIN = """
 import sys
-import configs
+from dpiu_jax import configs
 from dpiu_jax import config as config_lib
 from dpiu_jax.train.loop import train_and_evaluate
 cfg = config_lib.replace(configs.load("test"), **{"train.ckpt_every_steps": 10_000})

@@ -98,4 +98,4 @@ def test_a_fetched_model_loads_and_predicts_like_the_checkout(zoo):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     past = np.cumsum(np.full((2, cfg.data.t_obs, 2), 0.5), axis=1)
     out = Predictor.load(NAME, compile_cache=False).predict(past, k=20, key=jax.random.key(0))
-    assert out.trajectories.shape == (2, 20, cfg.data.t_pred, 2)
+    assert out.traj.shape == (2, 20, cfg.data.t_pred, 2)

@@ -35,7 +35,7 @@ def _steps(mesh=None) -> dict:
     test_parallel.py); the parameters as one flat vector."""
     import jax
 
-    import configs
+    from dpiu_jax import configs
     from dpiu_jax.data import iterate_batches, load_split
     from dpiu_jax.train import loop, parallel, stages
 

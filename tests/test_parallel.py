@@ -21,7 +21,7 @@ def _worker() -> dict:
     import jax
     import numpy as np
 
-    import configs
+    from dpiu_jax import configs
     from dpiu_jax.data import iterate_batches, load_split
     from dpiu_jax.train import loop, parallel, stages
 

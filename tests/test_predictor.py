@@ -91,7 +91,7 @@ def sdd(data_root, tmp_path_factory):
 def test_sdd_equals_model_predict_and_padding_changes_no_row(sdd):
     p, b, ref = sdd
     out = p.predict(b.obs, b.nbr, b.nbr_mask, k=20, key=jax.random.key(7))
-    assert out.trajectories.shape == (8, 20, 12, 2) and out.intentions.shape == (8, 20, 2)
+    assert out.traj.shape == (8, 20, 12, 2) and out.intentions.shape == (8, 20, 2)
     for got, want in zip(out, ref):
         np.testing.assert_array_equal(got, want)           # same program, same key: bit-equal
     # 3 agents are padded to the bucket of 8 (copies of agent 0, mask False): the real rows
@@ -106,7 +106,7 @@ def test_sdd_equals_model_predict_and_padding_changes_no_row(sdd):
     mask = np.concatenate([b.nbr_mask, np.zeros((8, 5), bool)], 1)
     for got, want in zip(p.predict(b.obs, nbr, mask, k=20, key=jax.random.key(7)), ref):
         np.testing.assert_array_equal(got, want)
-    np.testing.assert_allclose(out.probabilities.sum(-1), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(out.probs.sum(-1), 1.0, rtol=1e-5)
     assert dict(p.traces) == {(8, 20): 1}
 
 
@@ -118,8 +118,8 @@ def test_one_trace_per_bucket_and_chunks_of_512():
     key = jax.random.key(3)
     for n in (1, 3, 8, 20, 64, 100, 1, 3, 8, 20, 64, 100):
         out = p.predict(b.obs[:n], b.nbr[:n], b.nbr_mask[:n], k=k, key=key)
-        assert out.trajectories.shape == (n, k, p.cfg.data.t_pred, 2)
-        assert out.probabilities.shape == (n, k) and out.intentions.shape == (n, k, 2)
+        assert out.traj.shape == (n, k, p.cfg.data.t_pred, 2)
+        assert out.probs.shape == (n, k) and out.intentions.shape == (n, k, 2)
     assert dict(p.traces) == {(s, k): 1 for s in BUCKETS}
     full = p.predict(b.obs, b.nbr, b.nbr_mask, k=k, key=key)          # chunks 512 + 88
     head = p.predict(b.obs[:512], b.nbr[:512], b.nbr_mask[:512], k=k, key=key)
@@ -128,7 +128,7 @@ def test_one_trace_per_bucket_and_chunks_of_512():
         np.testing.assert_array_equal(f, np.concatenate([h, t]))
     assert dict(p.traces) == {(s, k): 1 for s in BUCKETS}
     empty = p.predict(np.zeros((0, t_obs, 2)), k=k)
-    assert empty.trajectories.shape == (0, k, p.cfg.data.t_pred, 2)
+    assert empty.traj.shape == (0, k, p.cfg.data.t_pred, 2)
     with pytest.raises(ValueError, match="past must be"):
         p.predict(np.zeros((2, t_obs + 1, 2)))
     with pytest.raises(ValueError, match="neighbours must be"):
@@ -232,7 +232,7 @@ def test_prepared_models_are_read_back_bit_for_bit_and_never_hide_damage(program
 
     from dpiu_jax import evaluation
     from dpiu_jax.predictor import load_prepared
-    from dpiu_jax.train import checkpoint
+    from dpiu_jax import checkpoint
     ckpt = tmp_path / "apolloscape"
     shutil.copytree(ROOT / "checkpoints" / "apolloscape", ckpt)
     cfg, params, banks, meta = evaluation.load_checkpoint(ckpt)

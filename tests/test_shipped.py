@@ -15,7 +15,7 @@ from dpiu_jax import model
 from dpiu_jax.data import iterate_batches, load_split
 from dpiu_jax.evaluation import load_checkpoint
 from dpiu_jax.model_files import size_mb
-from dpiu_jax.train import checkpoint
+from dpiu_jax import checkpoint
 from helpers import largest_data_file, xor_middle
 
 ROOT = Path(__file__).resolve().parents[1]

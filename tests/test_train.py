@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from helpers import ROOT, tiny_config
-from dpiu_jax import evaluation
+from dpiu_jax import checkpoint, evaluation, model
 from dpiu_jax.data import load_split
-from dpiu_jax.train import checkpoint, loop, stages
+from dpiu_jax.train import loop, stages
 
 
 def _leaves(tree):
@@ -256,9 +256,8 @@ def test_int8_banks_round_trip_within_half_a_step(trained, tmp_path):
     """memory.store_dtype='int8': every key and value comes back within half a quantisation
     step of its row (max |x| / 127 / 2, plus float16 rounding of the scale), the valid mask and
     the networks exactly (the size is measured on the real checkpoints, not here)."""
-    from dpiu_jax.train import loop as loop_
     cfg, params, banks, meta = evaluation.load_checkpoint(trained)
-    full = loop_.empty_banks(cfg, exported=True)
+    full = model.empty_banks(cfg, exported=True)
     from dpiu_jax import memory
     banks = tuple(memory.pad(b, f.valid.shape[0]) for b, f in zip(banks, full))
     checkpoint.save_model(tmp_path / "q", params, banks, meta, "int8")
@@ -367,7 +366,7 @@ def test_k_above_the_models_intentions_is_said_in_the_users_terms(trained):
 
 FULL_DISK_CLI = """
 import errno, sys
-from dpiu_jax.train import checkpoint
+from dpiu_jax import checkpoint
 original, calls = checkpoint.Manager.save, {"n": 0}
 def save(self, step, state, meta):
     calls["n"] += 1

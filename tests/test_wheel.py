@@ -60,7 +60,7 @@ def test_wheel_installs_and_runs_the_readme_example(tmp_path, data_root):
             + code + "\nprint('ok', pred.traj.shape)\n")
     online = readme_example("### Online use")
     assert online.count('Predictor.load("sdd")') == 1
-    online += "\nprint('ok', out.trajectories.shape)\n"
+    online += "\nprint('ok', out.traj.shape)\n"
     work = tmp_path / "elsewhere"
     work.mkdir()
     sdd = ROOT / "checkpoints" / "sdd"
@@ -78,7 +78,7 @@ def test_wheel_installs_and_runs_the_readme_example(tmp_path, data_root):
     assert r.returncode == 0, r.stderr[-3000:]
     assert "ok (3, 20, 12, 2)" in r.stdout
 
-    for script in ("dpiu-train", "dpiu-evaluate", "dpiu-bench"):
+    for script in ("dpiu-train", "dpiu-evaluate"):
         r = run(str(venv / "bin" / script), "--help", cwd=work)
         assert r.returncode == 0 and "usage:" in r.stdout, (script, r.stderr[-1000:])
     # the wheel finds its own dataset configs (no checkout on the path)

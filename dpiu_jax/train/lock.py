@@ -11,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 
-from dpiu_jax.train.checkpoint import CheckpointError
+from dpiu_jax.checkpoint import CheckpointError
 
 LOCK_NAME = "train.lock"
 _held: dict[Path, int] = {}      # workdir -> fd, for the locks this process holds

@@ -25,7 +25,8 @@ from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches, load_split
 from dpiu_jax.data.batching import batch_from_samples, epoch_batches, num_batches, padded_rows
 from dpiu_jax.data.samples import concatenate
-from dpiu_jax.train import checkpoint, lock, parallel, stages
+from dpiu_jax import checkpoint
+from dpiu_jax.train import lock, parallel, stages
 
 VAL_MAX = 1024  # validation uses at most this many samples (an even, fixed subset)
 
@@ -54,15 +55,6 @@ def bank_samples(samples, augment: tuple[str, ...] = ()):
     return samples
 
 
-def empty_banks(cfg: Config, exported: bool = False) -> tuple:
-    """Zero banks of the training-time shape, or (`exported`) of an exported model's."""
-    f, cap = cfg.model.feat_dim, cfg.memory.capacity
-    if exported and cfg.memory.export_capacity:
-        cap = cfg.memory.export_capacity
-    return tuple(memory.Bank(jnp.zeros((cap, 2 * f)), jnp.zeros((cap, f)), jnp.zeros((cap, 2)),
-                             jnp.zeros((cap, 2)), jnp.zeros((cap,), bool)) for _ in cfg.model.windows)
-
-
 def fresh_run(cfg: Config, steps_per_epoch: int = 0) -> dict:
     """The whole resumable state as one pytree. With ``train.lr_schedule == 'cosine'`` the
     autoencoder and cGAN learning rates decay over their stage (`steps_per_epoch` x epochs)."""
@@ -78,7 +70,7 @@ def fresh_run(cfg: Config, steps_per_epoch: int = 0) -> dict:
         "addr": stages.make_state(p["addr"], t.addr_warm_lr, t.clip), "addr_best": p["addr"],
         "gen": stages.make_state(p["gen"], t.gen_lr, t.clip, gan_steps), "gen_best": p["gen"],
         "disc": stages.make_state(p["disc"], t.disc_lr, t.clip, gan_steps),
-        "banks": empty_banks(cfg),
+        "banks": model.empty_banks(cfg),
     }
 
 

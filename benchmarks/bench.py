@@ -1,18 +1,17 @@
 """Speed benchmark of a trained DPIU model: latency, throughput, per-stage times, training
 step throughput, retrieval scaling and FLOP utilisation, written as one JSON record.
 
-    dpiu-bench --dataset sdd --data-root ../shared/data \
-        --checkpoint checkpoints/sdd --json results/bench_sdd.json
-    (or `python benchmarks/run.py ...` / `python -m dpiu_jax.bench ...` in a checkout)
+    python benchmarks/run.py --dataset sdd --data-root ../shared/data \
+        --checkpoint checkpoints/sdd --json results/bench_sdd.json       (`make bench`)
 
 Every timing is taken after compilation (compile times are reported apart, in
 `compile_seconds`) and after a warm-up call; every call is synchronised with
 `jax.block_until_ready`. `--quick` shrinks everything (a few calls, banks up to 1e4) for tests.
 The batch-1 latency goes through `dpiu_jax.Predictor`; `first_call_seconds` times fresh
 processes from start to first prediction, with an empty and then a filled compilation cache.
-`dpiu-bench` turns on the persistent compilation cache (`dpiu_jax.compile_cache`), so its
-compile_seconds are cache loads when the cache is warm (`compile_cache_dir` in the record);
-`python benchmarks/run.py` uses it only where JAX is told to (`JAX_COMPILATION_CACHE_DIR`).
+The persistent compilation cache is used only where JAX is told to
+(`JAX_COMPILATION_CACHE_DIR`; `compile_cache_dir` in the record). A benchmark harness, not part
+of the library: it lives beside the scripts that use it, outside the package.
 """
 from __future__ import annotations
 
@@ -145,7 +144,7 @@ p = Predictor.load(sys.argv[1])
 t2 = time.time()
 a = np.load(sys.argv[2])
 out = p.predict(a["past"], a["nbr"], a["mask"], k=int(sys.argv[3]))
-np.asarray(out.trajectories)
+np.asarray(out[0])
 t3 = time.time()
 import jax
 print(json.dumps({"started": t0, "imported": t1, "loaded": t2, "predicted": t3,
@@ -394,10 +393,10 @@ def bench_retrieval(sizes, d, k, q, timeout):
     rows = []
     for m in sizes:
         repeats = 3 if m <= 100_000 else 1
-        cmd = [sys.executable, "-m", "dpiu_jax.bench", "--_retrieval-worker",
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--_retrieval-worker",
                f"{m},{d},{k},{q},{repeats}"]
-        # the worker imports this package exactly as this process did (checkout or wheel)
-        pkg_parent = str(Path(__file__).resolve().parents[1])
+        # the worker imports the package exactly as this process did
+        pkg_parent = str(Path(sys.modules["dpiu_jax"].__file__).resolve().parents[1])
         path = os.pathsep.join(p for p in (pkg_parent, os.environ.get("PYTHONPATH")) if p)
         try:
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
