@@ -134,6 +134,40 @@ def bench_batch1(predictor, samples, k, calls, key):
             "flops": _flops(compiled), "memory": _memory(compiled)}
 
 
+SCENE_SIZES = (1, 8, 20, 50, 64, 80, 150, 300, 512)
+
+
+def bench_scene_sizes(predictor, samples, k, key, calls, sizes=SCENE_SIZES):
+    """`Predictor.predict` latency for a scene of N agents (the first N of the split, repeated
+    if it has fewer), median of `calls` after one warm-up call per N (which compiles the
+    buckets it needs). -> {N: {"median_ms", "min_ms"}}."""
+    out = {}
+    for n in sizes:
+        rows = np.arange(n) % len(samples)
+        args = (samples.obs[rows], samples.nbr[rows], samples.nbr_mask[rows])
+        fn = lambda *a: predictor.predict(*a, k=k, key=key)
+        ts = _times(fn, args, calls, warmup=1)
+        out[n] = {"median_ms": 1e3 * _pct(ts, 50), "min_ms": 1e3 * min(ts)}
+    return out
+
+
+def plot_scene_sizes(curve: dict, path: str, title: str) -> None:
+    """The latency curve of `bench_scene_sizes` as a PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ns = sorted(int(n) for n in curve)
+    fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=120)
+    ax.plot(ns, [curve[n]["median_ms"] for n in ns], "o-", label="median")
+    ax.set_xlabel("agents in the scene (N)")
+    ax.set_ylabel("Predictor.predict (ms)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 FIRST_CALL = """
 import json, sys, time
 t0 = time.time()
@@ -461,6 +495,11 @@ def main(argv=None):
     b1 = bench_batch1(Predictor(cfg, params, banks, meta), samples, k, calls, key)
     log(f"batch 1 (Predictor.predict): median {b1['median_ms']:.2f} ms, p90 {b1['p90_ms']:.2f} ms"
         f" (jitted call alone {b1['jit_median_ms']:.2f} ms)")
+    predictor = Predictor(cfg, params, banks, meta)
+    scene = bench_scene_sizes(predictor, samples, k, key, 2 if quick else 5,
+                              SCENE_SIZES[:5] if quick else SCENE_SIZES)
+    log("Predictor latency by scene size (ms): " +
+        ", ".join(f"{n}: {v['median_ms']:.0f}" for n, v in scene.items()))
     ts = bench_testset(cfg, params, banks, samples, k)
     log(f"test split: {ts['seconds']:.3f} s, {ts['agents_per_second']:.1f} agents/s")
     st, st_comp = bench_stages(cfg, params, banks, samples, k, stage_calls, key)
@@ -493,6 +532,8 @@ def main(argv=None):
         "latency_ms_batch1_jit_median": b1["jit_median_ms"],
         "latency_note": "latency_ms_batch1_*: Predictor.predict on one agent (padding, the "
                         "jitted model.predict, numpy outputs); _jit_: the jitted call alone",
+        "predictor_latency_ms": {str(n): v["median_ms"] for n, v in scene.items()},
+        "predictor_latency": {str(n): v for n, v in scene.items()},
         "first_call_seconds": {"cold": fc["cold"]["seconds"], "warm": fc["warm"]["seconds"]},
         "first_call": fc,
         "compile_cache_dir": jax.config.jax_compilation_cache_dir,
@@ -524,6 +565,9 @@ def main(argv=None):
         "checkpoint_meta": {k_: meta.get(k_) for k_ in ("step", "versions", "data") if k_ in meta},
         "total_seconds": None,
     }
+    png = str(Path(args.json).with_suffix("")) + "_latency.png"
+    plot_scene_sizes(scene, png, f"{args.dataset} {args.split}, K = {k}, {cfg.name}")
+    record["predictor_latency_png"] = png
     record["total_seconds"] = time.perf_counter() - t_start
     evaluation.write_json(args.json, record)
     log(f"wrote {args.json} ({record['total_seconds']:.1f} s)")

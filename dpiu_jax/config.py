@@ -148,7 +148,11 @@ class IntentConfig:
       kde_bandwidth: h of the spatial prior in data units (normalised coordinates).
       literal_bandwidth: h of the literal 1-D score KDE.
       zeta, eta: tempering exponents of p_int and p_pri (A10); temper=False means eq. 21 literally.
-      use_multiscale, use_inclination, use_dropout, use_prior: ablation switches (Table VI).
+      Ablation switches, the rows of the paper's Table VI (all True in the full model):
+        use_multiscale: the three scales of eq. 12 (False: the longest window alone).
+        use_inclination: eq. 13's softmax of the scores (False: uniform weights).
+        use_dropout: A6's dropout of the lowest-scored coarse intentions (False: keep all L^r).
+        use_prior: the eq. 17-21 KDE prior (False: the probabilities are p_int alone).
       merge_eps: coarse intentions closer than this are merged in eq. 12 (0 = exact duplicates only).
       selection: how eq. 15-16 picks the K_e - 1 centres (`selection.METHODS`): 'kmeans' (the
         paper), 'kmedians' or 'facility' (aimed at the expected nearest distance, minFDE).

@@ -5,8 +5,10 @@
     out = p.predict(past, neighbours, neighbour_mask, k=20, key=jax.random.key(0))
     out.traj, out.intentions, out.probs     # [N, k, T_pred, 2], [N, k, 2], [N, k]: world units
 
-Agents are padded to fixed batch sizes (`BUCKETS`), so each (bucket, k) is traced and
-compiled once per Predictor; more than `BUCKETS[-1]` agents run as chunks of that size.
+Agents run in chunks of `BUCKETS[-1]` (64), the last one padded to the next power of two
+(`BUCKETS`), so the cost grows with N in steps of at most 2x of the remainder, never of the
+whole scene (80 agents cost a batch of 64 plus one of 16, not a batch of 128), and each
+(bucket, k) is traced and compiled once per Predictor, lazily.
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ from dpiu_jax import compile_cache as _cache
 from dpiu_jax.batch import Batch, Prediction
 from dpiu_jax.memory import ReadyBank
 
-BUCKETS = (1, 8, 64, 512)
+BUCKETS = (1, 2, 4, 8, 16, 32, 64)      # chunks of 64; a remainder pads to a power of two
 
 
 def load_prepared(path: str | os.PathLike):
@@ -57,12 +59,13 @@ def select_neighbours(past: np.ndarray, nbr: np.ndarray, mask: np.ndarray, n: in
 class Predictor:
     """A trained DPIU model (config, parameters, memory banks) for inference.
 
-    `predict` pads the agents to the next of `BUCKETS` (padding rows copy the first agent,
-    with `Batch.mask` False, and are dropped) and runs `model.predict` under one `jax.jit`;
+    `predict` splits the agents into chunks of `BUCKETS[-1]` and pads the last to the next of
+    `BUCKETS` (padding rows copy the chunk's first agent, with `Batch.mask` False, and are
+    dropped) and runs `model.predict` under one `jax.jit`;
     `traces[(bucket, k)]` counts how often each shape was traced (1 after its first call).
     Rows never interact and the random draws are row-separable (threefry keys and normals
     are counter-based per element with `jax_threefry_partitionable`, JAX's default), so the
-    padding does not change the real rows: n <= 512 agents give, bit for bit, the first n
+    padding does not change the real rows: n <= 64 agents give, bit for bit, the first n
     rows of `model.predict` (jitted, same key) on any batch of the bucket's size that starts
     with them (tested on SDD). A batch of another size is another XLA program (and
     `model.address` picks its W_m order from the shape): it agrees up to float round-off

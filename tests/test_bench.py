@@ -26,7 +26,7 @@ cfg = config_lib.replace(configs.load("test"), **{"train.ckpt_every_steps": 10_0
 train_and_evaluate(cfg, sys.argv[1], progress=False)
 """
 
-KEYS = ("latency_ms_batch1_median", "latency_ms_batch1_p90", "testset_seconds",
+KEYS = ("predictor_latency_ms", "latency_ms_batch1_median", "latency_ms_batch1_p90", "testset_seconds",
         "agents_per_second", "compile_seconds", "stages", "retrieval",
         "train_samples_per_second", "flops_per_agent", "peak_flops", "machine", "command",
         "first_call_seconds", "latency_ms_batch1_jit_median")
@@ -84,3 +84,6 @@ def test_bench_quick(tmp_path):
     m = rec["machine"]
     assert m["backend"] == "cpu" and m["cores"] >= 1 and m["jax"]
     assert "--quick" in rec["command"]
+    assert list(rec["predictor_latency_ms"]) == ["1", "8", "20", "50", "64"]
+    assert all(_pos(v) for v in rec["predictor_latency_ms"].values())
+    assert Path(rec["predictor_latency_png"]).read_bytes()[:4] == b"\x89PNG"

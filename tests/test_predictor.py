@@ -111,28 +111,32 @@ def test_sdd_equals_model_predict_and_padding_changes_no_row(sdd):
 
 
 @pytest.mark.slow
-def test_one_trace_per_bucket_and_chunks_of_512():
+def test_one_trace_per_bucket_and_chunks_of_64():
     p = _tiny_predictor()
     k, t_obs, n_nbr = 6, p.cfg.data.t_obs, p.cfg.data.max_neighbors
-    b = random_batch(np.random.default_rng(0), b=600, n=n_nbr + 2, n_valid=n_nbr - 1)
+    b = random_batch(np.random.default_rng(0), b=200, n=n_nbr + 2, n_valid=n_nbr - 1)
     key = jax.random.key(3)
-    for n in (1, 3, 8, 20, 64, 100, 1, 3, 8, 20, 64, 100):
+    for n in (1, 2, 3, 5, 9, 17, 33, 64, 80, 1, 3, 9, 33, 80):
         out = p.predict(b.obs[:n], b.nbr[:n], b.nbr_mask[:n], k=k, key=key)
         assert out.traj.shape == (n, k, p.cfg.data.t_pred, 2)
         assert out.probs.shape == (n, k) and out.intentions.shape == (n, k, 2)
     assert dict(p.traces) == {(s, k): 1 for s in BUCKETS}
-    full = p.predict(b.obs, b.nbr, b.nbr_mask, k=k, key=key)          # chunks 512 + 88
-    head = p.predict(b.obs[:512], b.nbr[:512], b.nbr_mask[:512], k=k, key=key)
-    tail = p.predict(b.obs[512:], b.nbr[512:], b.nbr_mask[512:], k=k, key=jax.random.fold_in(key, 1))
-    for f, h, t in zip(full, head, tail):
-        np.testing.assert_array_equal(f, np.concatenate([h, t]))
+    full = p.predict(b.obs, b.nbr, b.nbr_mask, k=k, key=key)          # chunks 3 x 64 + 8
+    for c in range(4):
+        rows = slice(64 * c, 64 * (c + 1))
+        part = p.predict(b.obs[rows], b.nbr[rows], b.nbr_mask[rows], k=k,
+                         key=key if c == 0 else jax.random.fold_in(key, c))
+        for f, h in zip(full, part):
+            np.testing.assert_array_equal(f[rows], h)
     assert dict(p.traces) == {(s, k): 1 for s in BUCKETS}
     empty = p.predict(np.zeros((0, t_obs, 2)), k=k)
     assert empty.traj.shape == (0, k, p.cfg.data.t_pred, 2)
     with pytest.raises(ValueError, match="past must be"):
-        p.predict(np.zeros((2, t_obs + 1, 2)))
+        p.predict(np.zeros((2, t_obs + 1, 2)), k=k)
     with pytest.raises(ValueError, match="neighbours must be"):
-        p.predict(np.zeros((2, t_obs, 2)), np.zeros((3, 1, t_obs, 2)))
+        p.predict(np.zeros((2, t_obs, 2)), np.zeros((3, 1, t_obs, 2)), k=k)
+    with pytest.raises(ValueError, match="k = 20 futures asked for, but this model gives 1 to 6"):
+        p.predict(np.zeros((2, t_obs, 2)))
 
 
 def test_select_neighbours_pads_or_keeps_the_nearest():
