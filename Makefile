@@ -34,8 +34,10 @@ test: install-test
 test-all: install-test
 	$(BIN)/python -m pytest tests $(XDIST) --durations=15
 
+# `make bench OLD=/path/to/older/checkout` also times that checkout and this one back to back.
 bench: install
 	$(BIN)/python benchmarks/run.py --dataset sdd --data-root $${DPIU_DATA:-../shared/data} --checkpoint checkpoints/sdd --json results/bench_sdd.json
+	$(if $(OLD),$(BIN)/python benchmarks/compare.py --old $(OLD) --new . --data-root $${DPIU_DATA:-../shared/data} --checkpoint checkpoints/sdd --json results/bench_compare.json)
 
 clean:
 	rm -rf runs
