@@ -300,8 +300,7 @@ def training_config(cfg, dataset: str):
     from dpiu_jax import config as config_lib
     from dpiu_jax.cli import load_config
     ds = load_config(dataset)
-    return config_lib.replace(cfg, **{"model.fused_encoders": ds.model.fused_encoders,
-                                      "model.nbr_fraction": ds.model.nbr_fraction,
+    return config_lib.replace(cfg, **{"model.nbr_fraction": ds.model.nbr_fraction,
                                       "model.pair_fraction": ds.model.pair_fraction},
                           train=ds.train)
 

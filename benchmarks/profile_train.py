@@ -3,8 +3,8 @@
     python benchmarks/profile_train.py --json results/profile/train_pieces.json
 
 Random inputs of SDD's shapes (batch 256, 8 neighbours, 12 % of them valid, feature width 32):
-the social encoder of each window as the Linen module, fused, fused with packed neighbours, and
-fused with packed neighbours and packed pairs (SDD's settings); its trajectory GRU alone over
+the social encoder of each window dense, with packed neighbours, and with packed neighbours
+and packed pairs (SDD's settings); its trajectory GRU alone over
 all nine nodes; the message part alone (the node encoder replaced by a constant); the whole
 autoencoder loss of the window with SDD's settings, and the same without the social encoder. Each is `jax.grad` of the summed squared output, jitted, median of 20
 calls after one warm-up. Run it with nothing else on the machine.
@@ -42,11 +42,10 @@ def main(argv=None):
         mask = jax.random.bernoulli(jax.random.key(2), 0.12, (B, N))
         p = E.SocialEncoder(F, C, 1).init(key, past, nbr, mask)
         row = {}
-        for name, mod in (("linen", E.SocialEncoder(F, C, 1)),
-                          ("fused", E.SocialEncoder(F, C, 1, fused=True)),
-                          ("fused_packed_0.25", E.SocialEncoder(F, C, 1, fused=True, nbr_fraction=0.25)),
+        for name, mod in (("fused", E.SocialEncoder(F, C, 1)),
+                          ("fused_packed_0.25", E.SocialEncoder(F, C, 1, nbr_fraction=0.25)),
                           ("fused_packed_0.25_pairs_0.125",
-                           E.SocialEncoder(F, C, 1, fused=True, nbr_fraction=0.25, pair_fraction=0.125))):
+                           E.SocialEncoder(F, C, 1, nbr_fraction=0.25, pair_fraction=0.125))):
             g = jax.jit(jax.grad(lambda p, m=mod: (m.apply(p, past, nbr, mask) ** 2).sum()))
             row[f"social_{name}_ms"] = median_ms(g, p)
         gru = nn.RNN(nn.GRUCell(F), return_carry=True)
@@ -62,7 +61,7 @@ def main(argv=None):
             E.st_encode = orig
         # the whole autoencoder loss of this window (SDD's encoder settings), then without its
         # social encoder (replaced by zeros): what the rest of the network costs
-        net = IntentionNet(window=t, feat_dim=F, conv_channels=C, fused=True, nbr_fraction=0.25,
+        net = IntentionNet(window=t, feat_dim=F, conv_channels=C, nbr_fraction=0.25,
                            pair_fraction=0.125)
         fut = jax.random.normal(jax.random.key(3), (B, 2, 2))
         pn = net.init(key, past, nbr, mask, fut)

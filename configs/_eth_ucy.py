@@ -46,7 +46,7 @@ def eth_ucy_config(scene: str) -> Config:
         name=scene,
         data=DataConfig(dataset=scene, t_obs=8, t_pred=12, max_neighbors=8, augment_rotate=False,
                         **SCENE[scene]),
-        model=ModelConfig(fused_encoders=True),
+        model=ModelConfig(),
         memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768, **EXPORT.get(scene, {})),
         intent=IntentConfig(**{**dict(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
                                       kde_bandwidth=0.3, literal_bandwidth=0.05),

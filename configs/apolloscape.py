@@ -7,7 +7,7 @@ def get_config():
     return Config(
         name="apolloscape",
         data=DataConfig(dataset="apolloscape", t_obs=6, t_pred=6, max_neighbors=8),
-        model=ModelConfig(windows=(6, 5, 3), fused_encoders=True),
+        model=ModelConfig(windows=(6, 5, 3)),
         memory=MemoryConfig(theta_his=1.0, theta_des=1.0, capacity=8192),
         intent=IntentConfig(num_retrieved=(240, 300, 360), prefilter=(300, 375, 450),
                             kde_bandwidth=1.0, literal_bandwidth=0.05),

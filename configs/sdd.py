@@ -33,7 +33,7 @@ def get_config():
                         scale=ScaleConfig("constant", 0.0, 20.0)),
         # 12 % of SDD's neighbour slots hold a neighbour: encode at most a quarter of them;
         # 7 % of its node pairs are valid (8.4 % at most in a batch of 256): edge MLP on an eighth
-        model=ModelConfig(fused_encoders=True, nbr_fraction=0.25, pair_fraction=0.125),
+        model=ModelConfig(nbr_fraction=0.25, pair_fraction=0.125),
         memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=16384,
                             export_augment=("mirror",), export_capacity=32768),
         intent=IntentConfig(num_retrieved=(120, 180, 240), prefilter=(200, 225, 300),

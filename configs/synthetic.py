@@ -8,7 +8,7 @@ def get_config():
         name="synthetic",
         data=DataConfig(dataset="synthetic", t_obs=8, t_pred=12, max_neighbors=6,
                         synthetic_scenes=120, synthetic_agents=6),
-        model=ModelConfig(fused_encoders=True),
+        model=ModelConfig(),
         memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=4096),
         intent=IntentConfig(num_retrieved=(60, 90, 120), prefilter=(100, 120, 150),
                             kde_bandwidth=0.3),

@@ -77,14 +77,10 @@ class ModelConfig:
       addresser_hidden: hidden sizes of the two addresser MLPs (eq. 10).
       noise_dim, gen_hidden, dest_embed, disc_hidden: the cGAN (eq. 22-26).
       two_stage: the residual second decoding stage of MemoNet's intent decoder.
-      fused_encoders: the social encoder runs as a pure function with row-split first layers
-        and only the target's last message round (`nn.encoders.social_encode`): the same
-        parameters and equations, equal up to float round-off, cheaper to train. False (the
-        default, and what checkpoints written before it read as) is the literal Linen forward.
-      nbr_fraction: with fused_encoders, the social encoder runs its trajectory encoder on at
+      nbr_fraction: the social encoder runs its trajectory encoder on at
         most ceil(nbr_fraction x B x N) valid neighbours of a batch, packed (a batch with more
         takes the dense path; the same outputs either way); 0 = on every neighbour slot.
-      pair_fraction: with fused_encoders, the social encoder's all-pairs edge MLP runs on at
+      pair_fraction: the social encoder's all-pairs edge MLP runs on at
         most ceil(pair_fraction x B x (N+1)^2) valid (target or neighbour) pairs, packed, with
         the same dense fallback; 0 = on every pair.
     """
@@ -99,7 +95,6 @@ class ModelConfig:
     dest_embed: int = 16
     disc_hidden: int = 64
     two_stage: bool = True
-    fused_encoders: bool = False
     nbr_fraction: float = 0.0
     pair_fraction: float = 0.0
 

@@ -33,7 +33,7 @@ def modules(cfg: Config) -> Modules:
     m = cfg.model
     ae = tuple(IntentionNet(window=w, feat_dim=m.feat_dim, conv_channels=m.conv_channels,
                             mlp_hidden=m.mlp_hidden, social_rounds=m.social_rounds,
-                            two_stage=m.two_stage, fused=m.fused_encoders,
+                            two_stage=m.two_stage,
                             nbr_fraction=m.nbr_fraction, pair_fraction=m.pair_fraction)
                for w in m.windows)
     addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden) for _ in m.windows)

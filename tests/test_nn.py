@@ -127,48 +127,50 @@ def test_fused_decode_dest_matches_module_decode():
 
 
 @pytest.mark.slow
-def test_fused_social_encoder_matches_the_linen_module():
-    """`SocialEncoder(fused=True)` (row-split first layers, target-only last round) equals the
-    literal module on the same parameters, values and gradients, for 0-2 rounds, with
-    padded neighbours."""
+def test_social_encoder_matches_the_literal_equations():
+    """`SocialEncoder` (row-split first layers, target-only last round) equals eq. 3-6 written
+    literally (tests/reference_nets.py) on the same parameters, values and gradients, for 0-2
+    rounds, with padded neighbours; both build the same parameter tree."""
+    from reference_nets import LiteralSocialEncoder
     rng = np.random.default_rng(3)
     past = jnp.asarray(rng.normal(size=(5, 6, 2)), jnp.float32)
     nbr = jnp.asarray(rng.normal(size=(5, 4, 6, 2)), jnp.float32)
     mask = jnp.asarray(rng.random((5, 4)) < 0.6)
     for rounds in (0, 1, 2):
-        lit, fused = SocialEncoder(8, 4, rounds), SocialEncoder(8, 4, rounds, fused=True)
+        lit, enc = LiteralSocialEncoder(8, 4, rounds), SocialEncoder(8, 4, rounds)
         p = lit.init(jax.random.key(rounds), past, nbr, mask)
-        assert jax.tree.structure(p) == jax.tree.structure(fused.init(jax.random.key(rounds), past, nbr, mask))
-        np.testing.assert_allclose(fused.apply(p, past, nbr, mask), lit.apply(p, past, nbr, mask),
+        shapes = lambda t: jax.tree.map(lambda a: a.shape, t)
+        assert shapes(p) == shapes(enc.init(jax.random.key(rounds), past, nbr, mask))
+        np.testing.assert_allclose(enc.apply(p, past, nbr, mask), lit.apply(p, past, nbr, mask),
                                    rtol=1e-5, atol=1e-6)
         g_lit = jax.grad(lambda p: (lit.apply(p, past, nbr, mask) ** 2).sum())(p)
-        g_fused = jax.grad(lambda p: (fused.apply(p, past, nbr, mask) ** 2).sum())(p)
-        for a, b in zip(jax.tree.leaves(g_lit), jax.tree.leaves(g_fused)):
+        g_enc = jax.grad(lambda p: (enc.apply(p, past, nbr, mask) ** 2).sum())(p)
+        for a, b in zip(jax.tree.leaves(g_lit), jax.tree.leaves(g_enc)):
             np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5)
 
 
 @pytest.mark.slow
-def test_packed_neighbours_give_the_dense_social_features():
+def test_packed_neighbours_give_the_literal_social_features():
     """`nbr_fraction` packs the valid neighbours before their trajectory encoder and
-    `pair_fraction` the valid pairs before the edge MLP; the output equals the dense fused and
-    the literal module, both when they fit (packed paths) and when a batch has more valid
-    neighbours or pairs than packed rows (dense fallbacks), gradients included."""
+    `pair_fraction` the valid pairs before the edge MLP; the output equals the literal
+    equations both when they fit (packed paths) and when a batch has more valid neighbours or
+    pairs than packed rows (dense fallbacks), gradients included."""
+    from reference_nets import LiteralSocialEncoder
     rng = np.random.default_rng(5)
     past = jnp.asarray(rng.normal(size=(6, 8, 2)), jnp.float32)
     nbr = jnp.asarray(rng.normal(size=(6, 5, 8, 2)), jnp.float32)
     few = jnp.asarray(rng.random((6, 5)) < 0.2)                        # ~6 of 30 valid
-    lit = SocialEncoder(8, 4, 1)
+    lit = LiteralSocialEncoder(8, 4, 1)
     p = lit.init(jax.random.key(0), past, nbr, few)
     for mask in (few, jnp.ones((6, 5), bool)):                         # packed, then fallback
         ref = lit.apply(p, past, nbr, mask)
+        g_ref = jax.grad(lambda p: (lit.apply(p, past, nbr, mask) ** 2).sum())(p)
         for frac, pairs in ((0.0, 0.0), (0.4, 0.0), (0.4, 0.25), (0.0, 0.25)):
-            enc = SocialEncoder(8, 4, 1, fused=True, nbr_fraction=frac, pair_fraction=pairs)
+            enc = SocialEncoder(8, 4, 1, nbr_fraction=frac, pair_fraction=pairs)
             np.testing.assert_allclose(enc.apply(p, past, nbr, mask), ref, rtol=1e-5, atol=1e-6)
             g = jax.grad(lambda p: (enc.apply(p, past, nbr, mask) ** 2).sum())(p)
-            g_ref = jax.grad(lambda p: (lit.apply(p, past, nbr, mask) ** 2).sum())(p)
             for a, b in zip(jax.tree.leaves(g_ref), jax.tree.leaves(g)):
                 np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5)
-
 
 
 def test_discriminator_continuations_match_whole_sequences():

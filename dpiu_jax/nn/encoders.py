@@ -48,6 +48,11 @@ class SocialEncoder(nn.Module):
     v_i = MLP(mean_j e_ij) (eq. 5) and e_ij = MLP([v_i, v_j]) (eq. 6). Means run over valid
     senders only, so padding never changes an output.
 
+    The computation is `social_encode` on this module's own parameters: every first layer of a
+    concatenation is split by rows (W [v_i; v_j] = W_i v_i + W_j v_j, per node instead of per
+    pair) and the last round runs for the target node only, the one output read.
+    `nbr_fraction` / `pair_fraction` (ModelConfig) pack the valid neighbours / pairs.
+
     Args:
       past: [B, T, 2] target past (normalised frame).
       nbr: [B, N, T, 2] neighbour pasts; nbr_mask: [B, N] bool.
@@ -57,51 +62,30 @@ class SocialEncoder(nn.Module):
     feat_dim: int
     conv_channels: int = 16
     rounds: int = 1
-    fused: bool = False
-    nbr_fraction: float = 0.0    # fused only: ModelConfig.nbr_fraction
-    pair_fraction: float = 0.0   # fused only: ModelConfig.pair_fraction
+    nbr_fraction: float = 0.0
+    pair_fraction: float = 0.0
 
     @nn.compact
     def __call__(self, past: jax.Array, nbr: jax.Array, nbr_mask: jax.Array) -> jax.Array:
-        if self.fused and not self.is_initializing():
-            rows = math.ceil(self.nbr_fraction * nbr.shape[0] * nbr.shape[1])
-            pairs = math.ceil(self.pair_fraction * nbr.shape[0] * (nbr.shape[1] + 1) ** 2)
-            return social_encode(self.variables["params"], past, nbr, nbr_mask,
-                                 self.conv_channels, self.rounds, rows, pairs)
-        f = self.feat_dim
-        nodes = jnp.concatenate([past[:, None], nbr], axis=1)               # [B, N+1, T, 2]
-        mask = jnp.concatenate([jnp.ones_like(nbr_mask[:, :1]), nbr_mask], 1).astype(past.dtype)
-        v = STEncoder(f, self.conv_channels, name="node_encoder")(nodes)    # [B, N+1, F]
-        pos = nodes[:, :, -1]                                               # [B, N+1, 2]
-        rel = pos[:, None, :, :] - pos[:, :, None, :]                       # [B, i, j, 2] p_j - p_i
-        emb = nn.Dense(f, name="spatial_embedding")(rel)
-        m_ij = mask[:, :, None] * mask[:, None, :]                          # [B, i, j]
-
-        def pair(v):
-            n = v.shape[1]
-            vi = jnp.broadcast_to(v[:, :, None], (v.shape[0], n, n, f))
-            vj = jnp.broadcast_to(v[:, None, :], (v.shape[0], n, n, f))
-            return vi, vj
-
-        def gather(e):                                                      # mean over senders j
-            return (e * m_ij[..., None]).sum(2) / jnp.maximum(m_ij.sum(2), 1.0)[..., None]
-
-        vi, vj = pair(v)
-        e = MLP((2 * f,), f, name="edge_init")(jnp.concatenate([vi, vj, emb], -1))
-        for k in range(self.rounds):
-            v = MLP((2 * f,), f, name=f"node_{k}")(gather(e))
-            vi, vj = pair(v)
-            e = MLP((2 * f,), f, name=f"edge_{k}")(jnp.concatenate([vi, vj], -1))
-        out = MLP((2 * f,), f, name="node_out")(gather(e))
-        return out[:, 0]
+        if self.is_initializing():                  # declare every parameter at its shape
+            f, z = self.feat_dim, jnp.zeros((1, self.feat_dim), past.dtype)
+            STEncoder(f, self.conv_channels, name="node_encoder")(past[:1])
+            nn.Dense(f, name="spatial_embedding")(jnp.zeros((1, 2), past.dtype))
+            MLP((2 * f,), f, name="edge_init")(jnp.zeros((1, 3 * f), past.dtype))
+            for k in range(self.rounds):
+                MLP((2 * f,), f, name=f"node_{k}")(z)
+                MLP((2 * f,), f, name=f"edge_{k}")(jnp.zeros((1, 2 * f), past.dtype))
+            MLP((2 * f,), f, name="node_out")(z)
+        rows = math.ceil(self.nbr_fraction * nbr.shape[0] * nbr.shape[1])
+        pairs = math.ceil(self.pair_fraction * nbr.shape[0] * (nbr.shape[1] + 1) ** 2)
+        return social_encode(self.variables["params"], past, nbr, nbr_mask,
+                             self.conv_channels, self.rounds, rows, pairs)
 
 
-# ----------------------------------------------------------- fused forward (same parameters)
-# Pure functions over the parameter trees of `STEncoder` / `SocialEncoder`; the social encoder
-# uses them when its `fused` flag is set (ModelConfig.fused_encoders). Same equations, cheaper evaluation: every
-# first Dense layer of a concatenation [v_i; v_j; emb] is split
-# by rows (W [v_i; v_j] = W_i v_i + W_j v_j, computed per node instead of per pair), and the
-# last message round is evaluated only for the target node, the only output used.
+# ------------------------------------------- the social encoder's computation (its parameters)
+# `SocialEncoder.__call__` runs these on its own parameter tree: every first Dense layer of a
+# concatenation [v_i; v_j; emb] is split by rows (W [v_i; v_j] = W_i v_i + W_j v_j, per node
+# instead of per pair), and the last message round is evaluated only for the target node.
 
 
 def gru_last(p, x):

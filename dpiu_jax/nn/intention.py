@@ -28,14 +28,13 @@ class IntentionNet(nn.Module):
     mlp_hidden: Sequence[int] = (128, 128)
     social_rounds: int = 1
     two_stage: bool = True
-    fused: bool = False           # `SocialEncoder.fused`
     nbr_fraction: float = 0.0     # `SocialEncoder.nbr_fraction`
     pair_fraction: float = 0.0    # `SocialEncoder.pair_fraction`
 
     def setup(self):
         f, c, h, t = self.feat_dim, self.conv_channels, tuple(self.mlp_hidden), self.window
         self.past_encoder = STEncoder(f, c)
-        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.fused, self.nbr_fraction,
+        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.nbr_fraction,
                                             self.pair_fraction)
         self.future_encoder = STEncoder(f, c)
         self.dest_1 = MLP(h, 2)
