@@ -94,12 +94,12 @@ def test_sdd_equals_model_predict_and_padding_changes_no_row(sdd):
     assert out.traj.shape == (8, 20, 12, 2) and out.intentions.shape == (8, 20, 2)
     for got, want in zip(out, ref):
         np.testing.assert_array_equal(got, want)           # same program, same key: bit-equal
-    # 3 agents are padded to the bucket of 8 (copies of agent 0, mask False): the real rows
+    # 5 agents are padded to the bucket of 8 (copies of agent 0, mask False): the real rows
     # equal those of the batch of 8 real agents, because rows never interact and the random
     # draws are row-separable.
-    out3 = p.predict(b.obs[:3], b.nbr[:3], b.nbr_mask[:3], k=20, key=jax.random.key(7))
-    for got, want in zip(out3, ref):
-        np.testing.assert_array_equal(got, want[:3])
+    out5 = p.predict(b.obs[:5], b.nbr[:5], b.nbr_mask[:5], k=20, key=jax.random.key(7))
+    for got, want in zip(out5, ref):
+        np.testing.assert_array_equal(got, want[:5])
     # more neighbours than max_neighbors: the nearest valid ones are kept, in loader order
     extra = np.full((8, 5, 8, 2), 1e4, np.float32)
     nbr = np.concatenate([b.nbr, extra], 1)

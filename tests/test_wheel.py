@@ -70,10 +70,14 @@ def test_wheel_installs_and_runs_the_readme_example(tmp_path, data_root):
            "DPIU_JAX_CACHE": str(tmp_path / "jax-cache")}
     with helpers.local_server(files) as srv:
         env["DPIU_MODELS_URL"] = srv.url + "/m"
+        r = run(str(py), "-c", online, cwd=work, env=env)     # first use: fetched, then loaded
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert "ok (3, 20, 12, 2)" in r.stdout
+        assert len(srv.log) == len(files)               # fetched once, every file
         r = run(str(py), "-c", code, cwd=work, env=env)
         assert r.returncode == 0, r.stderr[-3000:]
         assert "ok (512, 20, 12, 2)" in r.stdout
-        assert len(srv.log) == len(files)               # fetched once, every file
+        assert len(srv.log) == len(files)               # the cache served it
     r = run(str(py), "-c", online, cwd=work, env=env)     # the server is gone: the cache serves
     assert r.returncode == 0, r.stderr[-3000:]
     assert "ok (3, 20, 12, 2)" in r.stdout
