@@ -461,6 +461,12 @@ def perf_table():
             f"| agents per second | {b['agents_per_second']:.0f} |",
             f"| first prediction from a fresh process, cold / warm compilation cache (s) | {first} |",
             f"| compilation, slowest function (s) | {_slowest(b['compile_seconds']):.1f} |"]
+    lat = b.get("predictor_latency_ms")
+    if lat:
+        rows.append("| `Predictor.predict` latency by scene size, N: ms | " +
+                    ", ".join(f"{n}: {v:.0f}" for n, v in lat.items()) + " |")
+        if "64" in lat and "80" in lat:
+            rows.append(f"| latency at N = 80 / at N = 64 | {lat['80'] / lat['64']:.2f} |")
     m = b.get("machine") or {}
     if m:
         rows.append(f"| machine | {m.get('cpu', '?')}, {m.get('usable_cores', m.get('cores', '?'))} cores, "
