@@ -25,7 +25,6 @@ import hashlib
 import json
 import os
 import shutil
-import sys
 from pathlib import Path
 
 from dpiu_jax.data.errors import DataError
@@ -163,7 +162,8 @@ def main(argv: list[str] | None = None) -> None:
     f = sub.add_parser("fetch", help="download models into the cache ahead of time")
     f.add_argument("names", nargs="+", metavar="NAME", help=f"'all' or any of: {', '.join(NAMES)}")
     args = ap.parse_args(argv)
-    try:
+    from dpiu_jax.data.download import one_line_errors
+    with one_line_errors():
         if args.cmd == "list":
             print(table())
             return
@@ -172,12 +172,6 @@ def main(argv: list[str] | None = None) -> None:
             _entry(n)
         for n in names:
             print(f"{n}: {fetch(n)}")
-    except DataError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        print("interrupted; run the same command again to resume", file=sys.stderr)
-        sys.exit(130)
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ Expected failures raise `DownloadError` (a `DataError`); the CLI prints one line
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import hashlib
 import http.client
@@ -267,12 +268,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--mirror", default=os.environ.get(MIRROR_ENV) or None, metavar="URL",
                         help=f"replace the scheme and host of every URL (default: ${MIRROR_ENV})")
     args = parser.parse_args(argv)
-    try:
+    with one_line_errors():
         for name in args.datasets:  # all names are checked before anything is fetched
             _check_known(name)
         for name in args.datasets:
             folder = download(name, args.to or default_data_root(), args.mirror)
             print(f"{name}: {len(sources.SHA256[name])} files verified in {folder}")
+
+
+@contextlib.contextmanager
+def one_line_errors():
+    """For the download command lines: a `DataError` is one line on stderr and exit code 2, an
+    interrupt says how to resume (exit 130)."""
+    try:
+        yield
     except DataError as e:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
