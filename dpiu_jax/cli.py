@@ -142,12 +142,13 @@ def evaluate_main(argv=None):
         else:
             from dpiu_jax import models
             ckpt = args.checkpoint or f"runs/{args.dataset or 'synthetic'}"
-            if not models.resolve(ckpt).exists():
+            path = models.resolve(ckpt)            # a shipped name: fetched and verified once
+            if not path.exists():
                 raise FileNotFoundError(
                     f"no trained model at {ckpt}. Train one with `python train.py"
                     f"{' --dataset ' + args.dataset if args.dataset else ''}` or pass "
                     f"--checkpoint NAME, a shipped model: {', '.join(models.NAMES)}")
-            cfg, params, banks, meta = load_prepared(ckpt)
+            cfg, params, banks, meta = load_prepared(path)
             cfg = config_lib.replace(cfg, **config_lib.parse_overrides(args.set))
             dataset = cfg.data.dataset
             if args.dataset and args.dataset != dataset:
