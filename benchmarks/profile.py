@@ -32,8 +32,7 @@ def profile(cfg, params, banks, batch, key, k, calls):
     import jax.numpy as jnp
 
     from dpiu_jax import intent, kmeans, memory, model
-    from dpiu_jax.nn import Addresser
-    from dpiu_jax.nn.intention import decode_dest
+    from dpiu_jax.nn import Addresser, IntentionNet
     from dpiu_jax.transforms import normalize
 
     mods, ic, rows = model.modules(cfg), cfg.intent, {}
@@ -63,7 +62,8 @@ def profile(cfg, params, banks, batch, key, k, calls):
         idx = jnp.take_along_axis(cand, j, 1)
         past = model.scale_inputs(inputs, net.window).past
         coarse.append(row(f"scale {r}: decode {L} items (decode_dest)",
-                          lambda p, q, vals, i, pa: decode_dest(net, p, q, vals, i, pa),
+                          lambda p, q, vals, i, pa: net.apply(p, q, vals, i, pa,
+                                                              method=IntentionNet.decode_dest),
                           params["ae"][r], q, bank.values, idx, past))
         scores.append(s_top)
     row("coarse_intentions (all scales, one jit)", lambda p, bk, i: model.coarse_intentions(p, bk, i, cfg)[:2],

@@ -110,7 +110,8 @@ def main(argv=None):
 
     from dpiu_jax import configs, model
     from bench import machine_info, median_ms
-    from dpiu_jax.nn.gan import gru_constant_input, score_continuations
+    from dpiu_jax.nn import Discriminator
+    from dpiu_jax.nn.layers import gru_constant_input
     from dpiu_jax.train.stages import masked_mean
 
     cfg = configs.load("sdd")
@@ -134,7 +135,8 @@ def main(argv=None):
 
     def d_grad(d, y):
         def loss(d):
-            lg = score_continuations(d["params"], past, jnp.stack([fut, y]))
+            lg = mods.disc.apply(d, past, jnp.stack([fut, y]),
+                                 method=Discriminator.score_continuations)
             return masked_mean(jax.nn.softplus(-lg[0]) + jax.nn.softplus(lg[1]), mask)
         return jax.grad(loss)(d)
 
@@ -149,18 +151,22 @@ def main(argv=None):
     print(out["gan_step_ms"], flush=True)
 
     # ---- the generator's GRU: broadcast inputs through nn.RNN (before) vs gru_constant_input
-    cell = gp["params"]["GRUCell_0"]
-    hid = cell["hr"]["kernel"].shape[0]
+    w = mods.gen.apply(gp, method=lambda m: m.gru.weights())             # layers.GRUWeights
+    cell = {k: {"kernel": a.w} | ({} if a.b is None else {"bias": a.b})   # as flax's GRUCell
+            for k, a in zip(("ir", "iz", "in", "hr", "hz", "hn"), w)}
+    hid = w.hr.w.shape[0]
     rnn = nn.RNN(nn.GRUCell(hid))
     gen = {}
     for name, rows, grad in (("train_256_forward_backward", b, True),
                              ("inference_512x20_forward", 512 * 20, False)):
-        x = jax.random.normal(ks[5], (rows, cell["ir"]["kernel"].shape[0]))
+        x = jax.random.normal(ks[5], (rows, w.ir.w.shape[0]))
         h0 = jnp.tanh(jax.random.normal(ks[6], (rows, hid)))
         old = lambda c, x, h0: rnn.apply({"params": {"cell": c}},
                                          jnp.broadcast_to(x[:, None], (rows, t_pred - 1, x.shape[-1])),
                                          initial_carry=h0)
-        new = lambda c, x, h0: gru_constant_input(c, x, h0, t_pred - 1)
+        new = lambda c, x, h0: gru_constant_input(type(w)(*(type(w.ir)(c[k]["kernel"], c[k].get("bias"))
+                                                            for k in ("ir", "iz", "in", "hr", "hz", "hn"))),
+                                                  x, h0, t_pred - 1)
         same = bool((jax.jit(old)(cell, x, h0) == jax.jit(new)(cell, x, h0)).all())
         if grad:
             old_f = jax.jit(jax.grad(lambda c, x, h0: (old(c, x, h0) ** 2).sum(), argnums=(0, 1, 2)))

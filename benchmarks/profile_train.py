@@ -25,13 +25,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", required=True)
     args = ap.parse_args(argv)
-    import flax.linen as nn
     import jax
     import jax.numpy as jnp
 
     from bench import median_ms
 
     from dpiu_jax.nn import encoders as E
+    from dpiu_jax.nn.layers import gru_scan
     from dpiu_jax.nn.intention import IntentionNet
 
     key = jax.random.key(0)
@@ -48,14 +48,14 @@ def main(argv=None):
                            E.SocialEncoder(F, C, 1, nbr_fraction=0.25, pair_fraction=0.125))):
             g = jax.jit(jax.grad(lambda p, m=mod: (m.apply(p, past, nbr, mask) ** 2).sum()))
             row[f"social_{name}_ms"] = median_ms(g, p)
-        gru = nn.RNN(nn.GRUCell(F), return_carry=True)
         x = jax.random.normal(key, (B * (N + 1), t, C))
-        gp = {"params": {"cell": p["params"]["node_encoder"]["GRUCell_0"]}}
-        row["node_gru_all_nodes_ms"] = median_ms(jax.jit(jax.grad(lambda gp: (gru.apply(gp, x)[0] ** 2).sum())), gp)
+        sw = lambda p: E.SocialEncoder(F, C, 1).apply(p, method=E.SocialEncoder.weights)
+        gw = sw(p).node_encoder.gru
+        row["node_gru_all_nodes_ms"] = median_ms(jax.jit(jax.grad(lambda gw: (gru_scan(gw, x) ** 2).sum())), gw)
         orig = E.st_encode
-        E.st_encode = lambda pp, x, c: x[..., 0, :1] * jnp.ones((F,))
+        E.st_encode = lambda w, x, fused=False: x[..., 0, :1] * jnp.ones((F,))
         try:
-            g = jax.jit(jax.grad(lambda p: (E.social_encode(p["params"], past, nbr, mask, C, 1) ** 2).sum()))
+            g = jax.jit(jax.grad(lambda p: (E.social_encode(sw(p), past, nbr, mask) ** 2).sum()))
             row["social_fused_messages_only_ms"] = median_ms(g, p)
         finally:
             E.st_encode = orig

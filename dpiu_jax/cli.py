@@ -6,7 +6,6 @@ import argparse
 import os
 import sys
 from contextlib import contextmanager
-from pathlib import Path
 
 from dpiu_jax import compile_cache
 from dpiu_jax.data import DataError

@@ -17,7 +17,6 @@ from dpiu_jax.memory import ReadyBank
 from dpiu_jax.batch import Batch, Prediction
 from dpiu_jax.config import Config
 from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
-from dpiu_jax.nn.intention import decode_dest
 from dpiu_jax.transforms import Inputs, normalize, to_world
 
 
@@ -37,7 +36,8 @@ def modules(cfg: Config) -> Modules:
                             nbr_fraction=m.nbr_fraction, pair_fraction=m.pair_fraction)
                for w in m.windows)
     addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden) for _ in m.windows)
-    return Modules(ae, addr, Generator(cfg.data.t_pred, m.gen_hidden, m.dest_embed),
+    return Modules(ae, addr, Generator(cfg.data.t_pred, 2 * m.feat_dim, m.noise_dim, m.gen_hidden,
+                                       m.dest_embed),
                    Discriminator(m.disc_hidden))
 
 
@@ -122,7 +122,7 @@ def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, .
 
 def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
     """Eq. 10-11 per scale: raw-cosine prefilter, addresser re-ranking, decoding of the top L^r
-    (D_int via `decode_dest`: the same parameters and results as `IntentionNet.decode`, up to
+    (D_int via `IntentionNet.decode_dest`: the same results as `IntentionNet.decode`, up to
     float round-off, without materialising [B, L, ...] broadcasts of f_past and the past).
 
     Returns (coarse: tuple of [B, L_r, 2], scores: tuple of [B, L_r], f_past: tuple of [B, 2F]).
@@ -144,7 +144,8 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
         s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
         idx = jnp.take_along_axis(cand, j, 1)
         past = scale_inputs(inputs, net.window).past
-        dest = decode_dest(net, params["ae"][r], q, bank.values, idx, past)   # eq. 11
+        dest = net.apply(params["ae"][r], q, bank.values, idx, past,
+                         method=IntentionNet.decode_dest)                       # eq. 11
         coarse.append(dest)
         scores.append(s_top)
     return tuple(coarse), tuple(scores), feats

@@ -7,7 +7,30 @@ from __future__ import annotations
 import flax.linen as nn
 import jax.numpy as jnp
 
-from dpiu_jax.nn.encoders import MLP, STEncoder
+
+class MLP(nn.Module):
+    """flax Dense layers with ReLU between them (the parameter tree of the package's MLP)."""
+    hidden: tuple
+    out: int
+
+    @nn.compact
+    def __call__(self, x):
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h)(x))
+        return nn.Dense(self.out)(x)
+
+
+class STEncoder(nn.Module):
+    """Conv -> ReLU -> GRU with flax's own layers, the last state (eq. 2)."""
+    feat_dim: int
+    conv_channels: int
+
+    @nn.compact
+    def __call__(self, x):
+        lead, t = x.shape[:-2], x.shape[-2]
+        h = nn.relu(nn.Conv(self.conv_channels, (3,), padding="SAME")(x.reshape((-1, t, 2))))
+        carry, _ = nn.RNN(nn.GRUCell(self.feat_dim), return_carry=True)(h)
+        return carry.reshape(lead + (self.feat_dim,))
 
 
 class LiteralSocialEncoder(nn.Module):

@@ -1,7 +1,6 @@
 """The eq. 12-21 chain: shapes, invariances, blob recovery, every config switch."""
 import dataclasses
 
-import chex
 import jax
 import jax.numpy as jnp
 import numpy as np

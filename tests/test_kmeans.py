@@ -3,7 +3,6 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 from sklearn.cluster import KMeans
 
 from dpiu_jax.kmeans import kmeans, kmeans_init, lloyd, nearest

@@ -47,7 +47,7 @@ def test_intention_net_shapes_and_decode_broadcast():
 
 
 def test_generator_ends_at_intention():
-    g = Generator(t_pred=12, hidden=8, dest_embed=4)
+    g = Generator(t_pred=12, past_dim=16, noise_dim=4, hidden=8, dest_embed=4)
     f, y, z = jnp.ones((2, 3, 16)), jnp.asarray(np.random.default_rng(0).normal(size=(2, 3, 2)), jnp.float32), jnp.zeros((2, 3, 4))
     p = g.init(jax.random.key(0), f, y, z)
     traj = g.apply(p, f, y, z)
@@ -69,22 +69,62 @@ def _numpy_gru(p, xs, h):
     return np.stack(out, 1)
 
 
-def test_gru_constant_input_matches_numpy_and_flax_rnn():
+def test_gru_forms_match_numpy_and_flax_rnn():
+    """The GRU's three forms (`gru_scan`, the fused `gru_last`, `gru_constant_input`) equal
+    flax's `nn.RNN(nn.GRUCell)` and the cell's equations in NumPy, on the same parameters."""
     import flax.linen as nn
-    from dpiu_jax.nn.gan import gru_constant_input
+    from dpiu_jax.nn.layers import GRU, gru_constant_input, gru_last, gru_scan
     rng = np.random.default_rng(0)
-    x = jnp.asarray(rng.normal(size=(5, 7)), jnp.float32)
+    x = jnp.asarray(rng.normal(size=(5, 4, 7)), jnp.float32)
     h0 = jnp.asarray(0.5 * rng.normal(size=(5, 6)), jnp.float32)
-    steps = jnp.broadcast_to(x[:, None], (5, 4, 7))
-    rnn = nn.RNN(nn.GRUCell(6))
-    p = rnn.init(jax.random.key(1), steps, initial_carry=h0)
-    cell = jax.tree.map(lambda a: a + 0.1 * rng.normal(size=a.shape).astype(np.float32),
-                        p["params"]["cell"])            # non-zero biases too
-    got = gru_constant_input(cell, x, h0, 4)
-    np.testing.assert_allclose(got, _numpy_gru(cell, np.broadcast_to(np.asarray(x, np.float64), (4, 5, 7)),
-                                               np.asarray(h0, np.float64)), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(got, rnn.apply({"params": {"cell": cell}}, steps, initial_carry=h0),
+    p = GRU(7, 6).init(jax.random.key(1), x)["params"]
+    p = jax.tree.map(lambda a: a + 0.1 * rng.normal(size=a.shape).astype(np.float32), p)
+    w = GRU(7, 6).apply({"params": p}, method=GRU.weights)
+    rnn = nn.RNN(nn.GRUCell(6), return_carry=True)
+    numpy_states = lambda xs, h: _numpy_gru(p, np.swapaxes(np.asarray(xs, np.float64), 0, 1), np.asarray(h, np.float64))
+    for h in (h0, jnp.zeros_like(h0)):
+        want = numpy_states(x, h)[:, -1]
+        flax_last = rnn.apply({"params": {"cell": p}}, x, initial_carry=h)[0]
+        np.testing.assert_allclose(gru_scan(w, x, h), want, rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(gru_scan(w, x, h), flax_last)
+    np.testing.assert_allclose(gru_last(w, x), numpy_states(x, jnp.zeros_like(h0))[:, -1], rtol=1e-5, atol=1e-6)
+    steps = jnp.broadcast_to(x[:, :1], x.shape)
+    got = gru_constant_input(w, x[:, 0], h0, 4)
+    np.testing.assert_allclose(got, numpy_states(steps, h0), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(got, nn.RNN(nn.GRUCell(6)).apply({"params": {"cell": p}}, steps, initial_carry=h0),
                                rtol=1e-6, atol=1e-7)
+
+
+def test_layers_are_flax_layers_by_name_init_and_value():
+    """`Linear`, `Conv1d`, `GRU` and `MLP` declare the parameter trees of flax's Dense, Conv,
+    GRUCell and a stack of Dense, draw the same initial numbers from the same key and compute
+    the same values, so checkpoints written with flax's layers load unchanged."""
+    import flax.linen as nn
+    from dpiu_jax.nn.layers import GRU, MLP, Conv1d, Linear, conv_relu
+    rng = np.random.default_rng(4)
+    x = jnp.asarray(rng.normal(size=(3, 5, 4)), jnp.float32)
+    key = jax.random.key(7)
+    same = lambda a, b: jax.tree.map(np.testing.assert_array_equal, a, b)
+
+    class Stack(nn.Module):
+        @nn.compact
+        def __call__(self, x):
+            for h in (8, 6):
+                x = nn.relu(nn.Dense(h)(x))
+            return nn.Dense(2)(x)
+
+    pairs = [(Linear(4, 3), nn.Dense(3)), (MLP(4, (8, 6), 2), Stack())]
+    for ours, theirs in pairs:
+        p = theirs.init(key, x)
+        same(ours.init(key, x), p)
+        np.testing.assert_array_equal(ours.apply(p, x), theirs.apply(p, x))
+    conv = nn.Conv(6, (3,), padding="SAME")
+    p = conv.init(key, x)
+    same(Conv1d(4, 6).init(key, method=Conv1d.weights), p)
+    w = Conv1d(4, 6).apply(p, method=Conv1d.weights)
+    np.testing.assert_array_equal(conv_relu(w, x), nn.relu(conv.apply(p, x)))
+    p = nn.GRUCell(6).init(key, jnp.zeros((3, 6)), x[:, 0])
+    same(GRU(4, 6).init(key, x), p)
 
 
 def test_addresser_cosine_matches_numpy():
@@ -117,12 +157,13 @@ def test_fused_decode_dest_matches_module_decode():
         for rows in (1, 4096):                 # several agent chunks / one chunk
             old, intention.DECODE_ROWS = intention.DECODE_ROWS, rows
             try:
-                got = jax.jit(lambda p, k, v, i, pa: intention.decode_dest(net, p, k, v, i, pa))(
-                    p, key, bank, idx, past)
+                got = jax.jit(lambda p, k, v, i, pa: net.apply(
+                    p, k, v, i, pa, method=IntentionNet.decode_dest))(p, key, bank, idx, past)
             finally:
                 intention.DECODE_ROWS = old
             np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
-        got = intention.decode_dest(net, p, key[:1], bank, idx[:1, :2], past[:1])   # B*L <= M
+        got = net.apply(p, key[:1], bank, idx[:1, :2], past[:1],                  # B*L <= M
+                        method=IntentionNet.decode_dest)
         np.testing.assert_allclose(got, want[:1, :2], rtol=1e-5, atol=1e-5)
 
 
@@ -177,14 +218,13 @@ def test_discriminator_continuations_match_whole_sequences():
     """`score_continuations` runs the discriminator's GRU over a shared past once and then over
     each continuation; the logits equal the module's on each whole [X; Y_c], gradients too."""
     from dpiu_jax.nn import Discriminator
-    from dpiu_jax.nn.gan import score_continuations
     rng = np.random.default_rng(8)
     past = jnp.asarray(rng.normal(size=(5, 8, 2)), jnp.float32)
     futs = jnp.asarray(rng.normal(size=(2, 5, 12, 2)), jnp.float32)
     d = Discriminator(24)
     p = d.init(jax.random.key(2), jnp.concatenate([past, futs[0]], 1))
     whole = lambda p: jnp.stack([d.apply(p, jnp.concatenate([past, f], 1)) for f in futs])
-    split = lambda p: score_continuations(p["params"], past, futs)
+    split = lambda p: d.apply(p, past, futs, method=Discriminator.score_continuations)
     np.testing.assert_allclose(split(p), whole(p), rtol=1e-5, atol=1e-6)
     loss = lambda fn: lambda p: (jnp.sin(fn(p)) ** 2).sum()
     for a, b in zip(jax.tree.leaves(jax.grad(loss(whole))(p)), jax.tree.leaves(jax.grad(loss(split))(p))):

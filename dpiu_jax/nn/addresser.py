@@ -7,7 +7,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from dpiu_jax.nn.encoders import MLP
+from dpiu_jax.nn.layers import MLP
 
 
 def cosine(a: jax.Array, b: jax.Array, eps: float = 1e-8) -> jax.Array:
@@ -18,7 +18,7 @@ def cosine(a: jax.Array, b: jax.Array, eps: float = 1e-8) -> jax.Array:
 
 
 class Addresser(nn.Module):
-    """Two MLPs W_q, W_m; score = cos(W_q(query), W_m(memory key)).
+    """Two MLPs W_q, W_m over memory keys of width `dim`; score = cos(W_q(query), W_m(key)).
 
     `__call__(query [B, D], mem [B, P, D]) -> scores [B, P]`; `embed_query`, `embed_memory`
     expose the two halves (the memory half can be precomputed for a whole bank).
@@ -27,8 +27,8 @@ class Addresser(nn.Module):
     hidden: Sequence[int] = (128, 128)
 
     def setup(self):
-        self.query_w = MLP(tuple(self.hidden), self.dim)
-        self.memory_w = MLP(tuple(self.hidden), self.dim)
+        self.query_w = MLP(self.dim, tuple(self.hidden), self.dim)
+        self.memory_w = MLP(self.dim, tuple(self.hidden), self.dim)
 
     def embed_query(self, q):
         return self.query_w(q)

@@ -2,13 +2,23 @@
 (eq. 2-8, method-notes §2.2, A2-A3)."""
 from __future__ import annotations
 
-from typing import Sequence
+from typing import NamedTuple, Optional, Sequence
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from dpiu_jax.nn.encoders import MLP, SocialEncoder, STEncoder, gru_last, mlp_tail
+from dpiu_jax.nn.encoders import SocialEncoder, STEncoder, STWeights, st_encode
+from dpiu_jax.nn.layers import MLP, Affine, mlp
+
+
+class DecoderWeights(NamedTuple):
+    """D_int's parameters: the first stage's MLPs and, with two stages, the residual encoder
+    and the second stage's destination MLP (the second reconstruction is never read)."""
+    dest_1: tuple[Affine, ...]
+    recon_1: tuple[Affine, ...]
+    residual: Optional[STWeights]
+    dest_2: Optional[tuple[Affine, ...]]
 
 
 class IntentionNet(nn.Module):
@@ -20,6 +30,8 @@ class IntentionNet(nn.Module):
     - `decode(key, value, past)`: D_int with MemoNet's two-stage residual decoding, leading
       dims broadcast: key [..., 2F], value [..., F], past [..., T_r, 2] ->
       (destination [..., 2], past reconstruction [..., T_r, 2]).
+    - `decode_dest(key, bank_values, idx, past)`: only the destinations, for L bank items per
+      agent (eq. 11, inference; `decode_dest` below).
     - `__call__` = training forward (eq. 7-8): returns (dest, recon, key, value).
     """
     window: int
@@ -37,12 +49,12 @@ class IntentionNet(nn.Module):
         self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.nbr_fraction,
                                             self.pair_fraction)
         self.future_encoder = STEncoder(f, c)
-        self.dest_1 = MLP(h, 2)
-        self.recon_1 = MLP(h, 2 * t)
+        self.dest_1 = MLP(3 * f, h, 2)
+        self.recon_1 = MLP(3 * f, h, 2 * t)
         if self.two_stage:
             self.residual_encoder = STEncoder(f, c)
-            self.dest_2 = MLP(h, 2)
-            self.recon_2 = MLP(h, 2 * t)
+            self.dest_2 = MLP(3 * f, h, 2)
+            self.recon_2 = MLP(3 * f, h, 2 * t)
 
     def encode(self, past, nbr, nbr_mask):
         return jnp.concatenate([self.past_encoder(past),
@@ -64,6 +76,15 @@ class IntentionNet(nn.Module):
             recon = recon + self.recon_2(z2).reshape(recon.shape)
         return dest, recon
 
+    def decoder_weights(self) -> DecoderWeights:
+        if not self.two_stage:
+            return DecoderWeights(self.dest_1.weights(), self.recon_1.weights(), None, None)
+        return DecoderWeights(self.dest_1.weights(), self.recon_1.weights(),
+                              self.residual_encoder.weights(), self.dest_2.weights())
+
+    def decode_dest(self, key, bank_values, idx, past):
+        return decode_dest(self.decoder_weights(), key, bank_values, idx, past)
+
     def __call__(self, past, nbr, nbr_mask, fut_tail):
         key = self.encode(past, nbr, nbr_mask)
         value = self.encode_future(fut_tail)
@@ -73,36 +94,35 @@ class IntentionNet(nn.Module):
 
 # --------------------------------------------------------------------- fused inference decode
 
+DECODE_ROWS = 4096
 
-def decode_dest(net: IntentionNet, variables, key: jax.Array, bank_values: jax.Array,
-                idx: jax.Array, past: jax.Array) -> jax.Array:
-    """Destinations of ``net.decode`` for L bank items per agent, without the broadcasts.
 
-    Equals ``net.apply(variables, key[:, None], bank_values[idx], past[:, None],
-    method=IntentionNet.decode)[0]`` (broadcast to [B, L]) up to float round-off, on the
-    same parameter tree: every first Dense layer of ``[key; value]`` (and of
-    ``[d; f_soc; value]`` in the second stage) is split by rows into a per-agent part
-    (computed once per agent) and a per-item value part (computed once per bank row when
-    ``B * L > M``, else per item), the dest/recon MLPs of a stage share one first-layer
-    matmul, and the residual GRU runs with fused gates. The unused second-stage
+def decode_dest(w: DecoderWeights, key: jax.Array, bank_values: jax.Array, idx: jax.Array,
+                past: jax.Array) -> jax.Array:
+    """Destinations of `IntentionNet.decode` for L bank items per agent, without the broadcasts.
+
+    Equals ``decode(key[:, None], bank_values[idx], past[:, None])[0]`` up to float round-off:
+    every first layer of ``[key; value]`` (and of ``[d; f_soc; value]`` in the second stage) is
+    split by rows into a per-agent part (once per agent) and a per-item value part (once per
+    bank row when ``B * L > M``, else per item), the dest/recon MLPs of a stage share one
+    first-layer matmul, and the residual GRU runs with fused gates. The unused second-stage
     reconstruction is not computed.
 
     Args:
-      net: the scale's IntentionNet (static); variables: its parameters {"params": ...}.
-      key: [B, 2F] f_past; bank_values: [M, F]; idx: [B, L] int bank rows (negative
-        indices wrap as in ``bank_values[idx]``); past: [B, T, 2] the scale's window.
+      w: the scale's `DecoderWeights`; key: [B, 2F] f_past; bank_values: [M, F];
+      idx: [B, L] int bank rows (negative indices wrap as in ``bank_values[idx]``);
+      past: [B, T, 2] the scale's window.
 
     Returns:
       dest: [B, L, 2].
     """
-    p = variables["params"]
-    f = net.feat_dim
+    f = key.shape[-1] // 2
     b, l = idx.shape
     dt = key.dtype
     idx = jnp.where(idx < 0, idx + bank_values.shape[0], idx)
-    d1 = p["dest_1"]
-    w1v = jnp.concatenate([d1["Dense_0"]["kernel"], p["recon_1"]["Dense_0"]["kernel"]], 1)[2 * f:]
-    wv = [w1v] + ([p["dest_2"]["Dense_0"]["kernel"][2 * f:]] if net.two_stage else [])
+    wv = [w.dest_1[0].w[2 * f:], w.recon_1[0].w[2 * f:]]
+    if w.dest_2 is not None:
+        wv.append(w.dest_2[0].w[2 * f:])
     wv = jnp.concatenate(wv, 1)                                              # [F, 2H (+H)]
     if b * l > bank_values.shape[0]:        # project the bank once, gather rows per chunk
         bank_proj = bank_values.astype(dt) @ wv                              # [M, 2H (+H)]
@@ -112,42 +132,34 @@ def decode_dest(net: IntentionNet, variables, key: jax.Array, bank_values: jax.A
 
     def one(args):                          # one agent; vmapped over a chunk by lax.map
         k, i, pa = args
-        return _decode_dest_rows(net, p, k[None], item_proj(i)[None], pa[None])[0]
+        return _decode_dest_rows(w, k[None], item_proj(i)[None], pa[None])[0]
 
     # Agent chunks of ~DECODE_ROWS items keep the [rows, hidden] intermediates in cache.
     chunk = max(1, min(b, DECODE_ROWS // max(l, 1)))
     return jax.lax.map(one, (key, idx, past), batch_size=chunk)
 
 
-DECODE_ROWS = 4096
-
-
-def _decode_dest_rows(net, p, key, vp, past):
+def _decode_dest_rows(w: DecoderWeights, key, vp, past):
     """`decode_dest` on B agents given the per-item value projections vp [B, L, 2H (+H)]."""
-    f, t = net.feat_dim, net.window
+    f, t = key.shape[-1] // 2, past.shape[1]
     b, l = vp.shape[:2]
-    d1, r1 = p["dest_1"], p["recon_1"]
-    hd = d1["Dense_0"]["kernel"].shape[1]                   # first hidden width of each MLP
+    d1, r1 = w.dest_1, w.recon_1
+    hd = d1[0].w.shape[1]                                   # first hidden width of each MLP
     # Stage 1, first layers of dest_1 and recon_1 side by side: z = [key (2F); value (F)].
-    w1 = jnp.concatenate([d1["Dense_0"]["kernel"], r1["Dense_0"]["kernel"]], 1)  # [3F, 2H]
-    b1 = jnp.concatenate([d1["Dense_0"]["bias"], r1["Dense_0"]["bias"]])
-    if net.two_stage:
-        d2 = p["dest_2"]
-        w2 = d2["Dense_0"]["kernel"]                                         # [3F, H]
+    w1 = jnp.concatenate([d1[0].w, r1[0].w], 1)                              # [3F, 2H]
+    b1 = jnp.concatenate([d1[0].b, r1[0].b])
     a1 = key @ w1[:2 * f] + b1                                               # [B, 2H]
     h1 = jax.nn.relu(a1[:, None] + vp[..., :2 * hd])                         # [B, L, 2H]
-    dest = mlp_tail(d1, h1[..., :hd])
-    if not net.two_stage:
+    dest = mlp(d1, h1[..., :hd], first=1)
+    if w.dest_2 is None:
         return dest
-    recon = mlp_tail(r1, h1[..., hd:]).reshape(b, l, t, 2)
+    recon = mlp(r1, h1[..., hd:], first=1).reshape(b, l, t, 2)
 
     # Stage 2: residual encoder over past - recon, then dest_2([d; f_soc; value]).
-    re = p["residual_encoder"]
+    d2 = w.dest_2
+    w2 = d2[0].w                                                             # [3F, H]
     x = (past[:, None] - recon).reshape(b * l, t, 2)
-    c = net.conv_channels
-    x = jax.nn.relu(nn.Conv(c, kernel_size=(3,), padding="SAME").apply(
-        {"params": re["Conv_0"]}, x))
-    d = gru_last(re["GRUCell_0"], x).reshape(b, l, f)
-    a2 = key[:, f:] @ w2[f:2 * f] + d2["Dense_0"]["bias"]                    # [B, H]
+    d = st_encode(w.residual, x, fused=True).reshape(b, l, f)
+    a2 = key[:, f:] @ w2[f:2 * f] + d2[0].b                                  # [B, H]
     h2 = jax.nn.relu(d @ w2[:f] + a2[:, None] + vp[..., 2 * hd:])
-    return dest + mlp_tail(d2, h2)
+    return dest + mlp(d2, h2, first=1)

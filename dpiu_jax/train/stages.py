@@ -17,8 +17,7 @@ from flax.training import train_state
 from dpiu_jax import memory, metrics, model
 from dpiu_jax.batch import Batch
 from dpiu_jax.config import Config
-from dpiu_jax.nn import Addresser, IntentionNet
-from dpiu_jax.nn.gan import score_continuations
+from dpiu_jax.nn import Addresser, Discriminator, IntentionNet
 from dpiu_jax.transforms import Inputs, future_to_frame, normalize, random_rotate
 
 STAGES = ("ae", "bank", "addr_warm", "addr", "gan")
@@ -183,8 +182,8 @@ def gan_step(g_state, d_state, ae_params, batch: Batch, key, frozen: Frozen | No
     y, g_vjp = jax.vjp(fake, g_state.params)
 
     def d_loss(dp):                                  # real and fake rows share the past's pass
-        logits = score_continuations(dp["params"], inputs.past,
-                                     jnp.stack([fut, jax.lax.stop_gradient(y)]))
+        logits = mods.disc.apply(dp, inputs.past, jnp.stack([fut, jax.lax.stop_gradient(y)]),
+                                 method=Discriminator.score_continuations)
         return masked_mean(jax.nn.softplus(-logits[0]) + jax.nn.softplus(logits[1]), mask)
 
     dl, dg = jax.value_and_grad(d_loss)(d_state.params)
