@@ -260,7 +260,7 @@ def bench_stages(cfg, params, banks, samples, k, calls, key):
         return model.coarse_intentions(p, bk, inputs, cfg)
 
     def intent_fn(coarse, scores, kk):
-        return intent.predict_intentions(coarse, scores, kk, ic, k)
+        return intent.predict_intentions(coarse, scores, kk, model.chain_config(cfg), k)
 
     def generate_fn(p, f, ints, kk):
         return model.generate(p, f, ints, kk, cfg)

@@ -59,20 +59,22 @@ def profile(cfg, params, banks, batch, key, k, calls):
                 lambda p, q, kk, c: model.address(addr, p, q, kk, c), params["addr"][r], q, bank.keys, cand)
         s = jnp.where((cand >= 0) & bank.valid[cand], s, -jnp.inf)
         s_top, j = row(f"scale {r}: top-{L} of the addresser scores", lambda s: jax.lax.top_k(s, L), s)
-        idx = jnp.take_along_axis(cand, j, 1)
+        n = intent.num_kept(L, ic)                           # A6: only the kept are decoded
+        idx = jnp.take_along_axis(cand, j[:, :n], 1)
         past = model.scale_inputs(inputs, net.window).past
-        coarse.append(row(f"scale {r}: decode {L} items (decode_dest)",
+        coarse.append(row(f"scale {r}: decode the {n} kept items (decode_dest)",
                           lambda p, q, vals, i, pa: net.apply(p, q, vals, i, pa,
                                                               method=IntentionNet.decode_dest),
                           params["ae"][r], q, bank.values, idx, past))
-        scores.append(s_top)
+        scores.append(s_top[:, :n])
     row("coarse_intentions (all scales, one jit)", lambda p, bk, i: model.coarse_intentions(p, bk, i, cfg)[:2],
         params, banks, inputs)
     coarse, scores = tuple(coarse), tuple(scores)
     ints, _ = row("intent chain (eq. 12-21)",
-                  lambda c, s, kk: intent.predict_intentions(c, s, kk, ic, k), coarse, scores, key)
-    n_all = sum(intent.num_kept(c.shape[1], ic) for c in coarse)
-    pts = jnp.concatenate([c[:, :intent.num_kept(c.shape[1], ic)] for c in coarse], 1)
+                  lambda c, s, kk: intent.predict_intentions(c, s, kk, model.chain_config(cfg), k),
+                  coarse, scores, key)
+    n_all = sum(c.shape[1] for c in coarse)
+    pts = jnp.concatenate(coarse, 1)
     w = jnp.ones(pts.shape[:2]) / n_all
     keys = jax.random.split(key, pts.shape[0])
     init = row(f"  k-means++ init, {ic.num_intentions - 1} clusters of {n_all} items",

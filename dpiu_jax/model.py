@@ -6,6 +6,7 @@ banks = tuple of `memory.Bank`, one per scale.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -15,7 +16,7 @@ import jax.numpy as jnp
 from dpiu_jax import intent, memory
 from dpiu_jax.memory import ReadyBank
 from dpiu_jax.batch import Batch, Prediction
-from dpiu_jax.config import Config
+from dpiu_jax.config import Config, IntentConfig
 from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
 from dpiu_jax.transforms import Inputs, normalize, to_world
 
@@ -120,12 +121,21 @@ def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, .
                  for a, p, b in zip(mods.addr, params["addr"], banks))
 
 
-def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
-    """Eq. 10-11 per scale: raw-cosine prefilter, addresser re-ranking, decoding of the top L^r
-    (D_int via `IntentionNet.decode_dest`: the same results as `IntentionNet.decode`, up to
-    float round-off, without materialising [B, L, ...] broadcasts of f_past and the past).
+def chain_config(cfg: Config) -> IntentConfig:
+    """The chain's settings for what `coarse_intentions` returns: A6's dropout is already
+    applied there (only the kept items are decoded), so the chain keeps all it is given."""
+    return dataclasses.replace(cfg.intent, use_dropout=False)
 
-    Returns (coarse: tuple of [B, L_r, 2], scores: tuple of [B, L_r], f_past: tuple of [B, 2F]).
+
+def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
+    """Eq. 10-11 per scale: raw-cosine prefilter, addresser re-ranking to the top L^r and A6's
+    dropout to the top n_r = `intent.num_kept(L^r)` of them, the only ones decoded (D_int via
+    `IntentionNet.decode_dest`: the same results as `IntentionNet.decode`, up to float
+    round-off, without materialising [B, n, ...] broadcasts of f_past and the past). Feed
+    them to the chain with `chain_config(cfg)`.
+
+    Returns (coarse: tuple of [B, n_r, 2], scores: tuple of [B, n_r] (best first, -inf for a
+    missing candidate), f_past: tuple of [B, 2F]).
     """
     mods = modules(cfg)
     ic = cfg.intent
@@ -141,8 +151,9 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
             _, cand = memory.retrieve(q, bank.keys, bank.valid, ic.prefilter[r])  # [B, P]
             s = address(addr, params["addr"][r], q, bank.keys, cand)              # [B, P]
         s = jnp.where((cand >= 0) & bank.valid[cand], s, -jnp.inf)
+        n = intent.num_kept(ic.num_retrieved[r], ic)         # A6: the top n of the top L
         s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
-        idx = jnp.take_along_axis(cand, j, 1)
+        s_top, idx = s_top[:, :n], jnp.take_along_axis(cand, j[:, :n], 1)         # [B, n]
         past = scale_inputs(inputs, net.window).past
         dest = net.apply(params["ae"][r], q, bank.values, idx, past,
                          method=IntentionNet.decode_dest)                       # eq. 11
@@ -167,7 +178,7 @@ def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Confi
     inputs, frame = normalize(batch, cfg.data)
     coarse, scores, feats = coarse_intentions(params, banks, inputs, cfg)
     k_int, k_gen = jax.random.split(key)
-    ints, probs = intent.predict_intentions(coarse, scores, k_int, cfg.intent, k)
+    ints, probs = intent.predict_intentions(coarse, scores, k_int, chain_config(cfg), k)
     traj = generate(params, feats[0], ints, k_gen, cfg)
     frame = output_frame(frame, cfg)
     return Prediction(to_world(traj, frame), to_world(ints, frame), probs)
@@ -187,7 +198,7 @@ def candidates(params: dict, banks: tuple, batch: Batch, cfg: Config):
     What `evaluation.calibration` scores against the true endpoint."""
     inputs, frame = normalize(batch, cfg.data)
     coarse, scores, _ = coarse_intentions(params, banks, inputs, cfg)
-    points, p, valid = intent.inclination(coarse, scores, cfg.intent)
+    points, p, valid = intent.inclination(coarse, scores, chain_config(cfg))
     return to_world(points, output_frame(frame, cfg)), p, valid
 
 
@@ -197,7 +208,7 @@ def intention_points(params: dict, banks: tuple, batch: Batch, key: jax.Array, c
     addresser stage without the generator."""
     inputs, _ = normalize(batch, cfg.data)
     coarse, scores, _ = coarse_intentions(params, banks, inputs, cfg)
-    return intent.predict_intentions(coarse, scores, key, cfg.intent, k)
+    return intent.predict_intentions(coarse, scores, key, chain_config(cfg), k)
 
 
 def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> jax.Array:
@@ -206,5 +217,5 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
-           "prepare_banks", "coarse_intentions",
+           "prepare_banks", "coarse_intentions", "chain_config",
            "generate", "predict", "candidates", "output_frame", "intention_points", "discriminate", "cosine"]

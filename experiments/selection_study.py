@@ -4,7 +4,8 @@ For a shipped model (its own exported banks, as evaluate.py uses them) this eval
 whole pipeline at K = 20 with each way of choosing the eq. 15-16 centres
 (`intent.selection`, `intent.selection_restarts`) and inclination temperatures
 (`intent.temperature`), and reports the oracle: the distance from the truth to the best of
-all decoded coarse intentions, beside the best of the 20 chosen (minFDE_20).
+all decoded coarse intentions (those A6's dropout keeps), beside the best of the 20 chosen
+(minFDE_20).
 One JSON line per run goes to stdout and to --out.
 
   python experiments/selection_study.py --checkpoint checkpoints/sdd --data-root ../shared/data \\
@@ -23,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-VARIANTS = [
+VARIANTS = [   # the first 11 are indices 0-10 of results/selection/*.jsonl
     {},                                                             # the paper's chain
     {"intent.selection_restarts": 8},
     {"intent.selection": "kmedians"},
@@ -36,6 +37,11 @@ VARIANTS = [
     {"intent.selection": "facility", "intent.temperature": 4.0},
     {"intent.selection": "kmeans", "intent.selection_restarts": 1, "intent.temperature": 1.0},  # the
     # paper's chain spelled out, for checkpoints whose own settings (variant 0) are another selection
+    # fewer k-means restarts or Lloyd iterations, for speed (docs/performance.md)
+    {"intent.selection_restarts": 4},
+    {"intent.selection_restarts": 2},
+    {"intent.selection_restarts": 4, "intent.kmeans_iters": 6},
+    {"intent.selection_restarts": 8, "intent.kmeans_iters": 6},
 ]
 
 
@@ -56,7 +62,7 @@ def main():
     import jax.numpy as jnp
 
     from dpiu_jax import config as config_lib
-    from dpiu_jax import evaluation, model
+    from dpiu_jax import evaluation, intent, model
     from dpiu_jax.data import load_split
     from dpiu_jax.train import loop, stages
 
@@ -84,7 +90,8 @@ def main():
     if not args.eval_seeds:
         (orc,) = loop.map_rows(val, evaluation.EVAL_BATCH, lambda b, i: oracle(b))
         emit(dict(oracle_min_over_all_coarse_intentions=float(orc.mean()),
-                  coarse_per_agent=int(sum(cfg.intent.num_retrieved))))
+                  coarse_per_agent=int(sum(intent.num_kept(n, cfg.intent)
+                                           for n in cfg.intent.num_retrieved))))
     variants = [VARIANTS[i] for i in args.variants] if args.variants else VARIANTS
     for seed in args.eval_seeds or [None]:
         for ov in variants:
