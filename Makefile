@@ -38,6 +38,7 @@ test-all: install-test
 bench: install
 	$(BIN)/python benchmarks/run.py --dataset sdd --data-root $${DPIU_DATA:-../shared/data} --checkpoint checkpoints/sdd --json results/bench_sdd.json
 	$(if $(OLD),$(BIN)/python benchmarks/compare.py --old $(OLD) --new . --data-root $${DPIU_DATA:-../shared/data} --checkpoint checkpoints/sdd --json results/bench_compare.json)
+	$(if $(OLD),$(BIN)/python benchmarks/compare.py --old $(OLD) --new . --data-root $${DPIU_DATA:-../shared/data} --own-checkpoints --json results/bench_compare_shipped.json)
 
 clean:
 	rm -rf runs

@@ -7,7 +7,9 @@
 Each round runs the test split through `evaluation.predict_split` (K = 20, batches of 512, the
 fixed evaluation key) and 50 batch-1 calls, in a fresh process of the old checkout and then
 of the new one (their own `dpiu_jax`, their own jit), alternating `--rounds` times so that
-both see the same machine drift; the record keeps every run, the medians and the ratios.
+both see the same machine drift; the record keeps every run, the medians and the ratios. Both
+load `--checkpoint` (the code's speed at equal settings), or with `--own-checkpoints` each its
+own `checkpoints/<dataset>` (what each version shipped, its inference settings included).
 Run it with nothing else on the machine.
 """
 from __future__ import annotations
@@ -59,6 +61,9 @@ def main() -> None:
     ap.add_argument("--old", required=True, help="checkout of the older code")
     ap.add_argument("--new", default=".", help="checkout of the newer code (default .)")
     ap.add_argument("--checkpoint", default="checkpoints/sdd", help="the model both load")
+    ap.add_argument("--own-checkpoints", action="store_true",
+                    help="each checkout loads its own shipped model, checkpoints/<dataset> (its "
+                         "inference settings included), instead of the same --checkpoint")
     ap.add_argument("--dataset", default="sdd")
     ap.add_argument("--data-root", default="../shared/data")
     ap.add_argument("--rounds", type=int, default=3)
@@ -67,14 +72,17 @@ def main() -> None:
     runs = {"old": [], "new": []}
     for r in range(args.rounds):
         for name in ("old", "new"):
-            res = run(getattr(args, name), args.checkpoint, args.data_root)
+            repo = getattr(args, name)
+            ckpt = (Path(repo) / "checkpoints" / args.dataset) if args.own_checkpoints else args.checkpoint
+            res = run(repo, ckpt, args.data_root)
             runs[name].append(res)
             print(f"round {r + 1} {name}: test split {res['testset_seconds']:.2f} s, "
                   f"batch-1 {res['batch1_ms']:.1f} ms", flush=True)
     med = {n: {m: statistics.median(x[m] for x in rs) for m in ("testset_seconds", "batch1_ms")}
            for n, rs in runs.items()}
     record = {"old": str(Path(args.old).resolve()), "new": str(Path(args.new).resolve()),
-              "dataset": args.dataset, "checkpoint": args.checkpoint, "rounds": args.rounds,
+              "dataset": args.dataset, "rounds": args.rounds,
+              "checkpoint": "each checkout's own" if args.own_checkpoints else args.checkpoint,
               "runs": runs, "median": med,
               "speedup_testset": med["old"]["testset_seconds"] / med["new"]["testset_seconds"],
               "speedup_batch1": med["old"]["batch1_ms"] / med["new"]["batch1_ms"]}

@@ -7,7 +7,8 @@ the evaluation batch size (512 agents) and at batch 1, on a shipped checkpoint.
 Each row is the median of `--calls` calls after compilation and one warm-up call. The rows
 split the pipeline into: encoders, per scale the raw-cosine scores (matmul) and their top-k,
 the addresser (query and memory halves), the decoder of the L^r items, the intent chain
-(eq. 12-21) with its k-means parts, and the generator.
+(eq. 12-21) with its k-means parts and with 8 / 2 restarts of 10 / 6 Lloyd iterations, and the
+generator.
 """
 from __future__ import annotations
 
@@ -81,6 +82,11 @@ def profile(cfg, params, banks, batch, key, k, calls):
                jax.vmap(lambda p, w, kk: kmeans.kmeans_init(p, w, kk, ic.num_intentions - 1)), pts, w, keys)
     row(f"  {ic.kmeans_iters} Lloyd iterations, same",
         jax.vmap(lambda p, w, c: kmeans.lloyd(p, w, c, ic.kmeans_iters)), pts, w, init)
+    from dpiu_jax import config as config_lib
+    for r, it in ((8, 10), (2, 10), (2, 6)):     # eq. 15-16's restarts x Lloyd iterations
+        cc = config_lib.replace(model.chain_config(cfg), selection_restarts=r, kmeans_iters=it)
+        row(f"intent chain with {r} k-means restarts of {it} Lloyd iterations",
+            lambda c, s, kk, cc=cc: intent.predict_intentions(c, s, kk, cc, k), coarse, scores, key)
     row("generator", lambda p, f, i, kk: model.generate(p, f, i, kk, cfg), params, feats[0], ints, key)
     row("model.predict (the whole pipeline)",
         lambda p, bk, b, kk: model.predict(p, bk, b, kk, cfg=cfg, k=k), params, banks, batch, key)

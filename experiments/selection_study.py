@@ -37,11 +37,15 @@ VARIANTS = [   # the first 11 are indices 0-10 of results/selection/*.jsonl
     {"intent.selection": "facility", "intent.temperature": 4.0},
     {"intent.selection": "kmeans", "intent.selection_restarts": 1, "intent.temperature": 1.0},  # the
     # paper's chain spelled out, for checkpoints whose own settings (variant 0) are another selection
-    # fewer k-means restarts or Lloyd iterations, for speed (docs/performance.md)
+    # fewer k-means restarts, Lloyd iterations or prefiltered candidates, for speed
+    # (docs/performance.md)
     {"intent.selection_restarts": 4},
     {"intent.selection_restarts": 2},
     {"intent.selection_restarts": 4, "intent.kmeans_iters": 6},
     {"intent.selection_restarts": 8, "intent.kmeans_iters": 6},
+    {"intent.selection_restarts": 2, "intent.kmeans_iters": 6},
+    {"intent.selection_restarts": 2, "intent.kmeans_iters": 6, "intent.prefilter": (150, 200, 270)},
+    {"intent.selection_restarts": 2, "intent.kmeans_iters": 6, "intent.prefilter": (120, 180, 240)},
 ]
 
 

@@ -10,6 +10,7 @@ several tables read configs/.
 """
 import json
 import re
+import statistics
 import sys
 from pathlib import Path
 
@@ -609,6 +610,36 @@ def choice_table():
     return "\n".join(rows)
 
 
+def restarts_table():
+    """SDD validation under fewer k-means restarts / Lloyd iterations / prefiltered candidates:
+    mean ± std over the evaluation keys of results/selection/sdd_restarts*.jsonl and
+    sdd_prefilter.jsonl (experiments/selection_study.py --eval-seeds), the change of the mean
+    minFDE_20 against the checkpoint's settings then (8 restarts of 10 iterations) on the same
+    keys."""
+    runs = [r for f in sorted(Path("results/selection").glob("sdd_restarts*.jsonl"))
+            + [Path("results/selection/sdd_prefilter.jsonl")] for r in _jsonl(f) if "eval_seed" in r]
+    if not runs:
+        return "(not generated yet: run experiments/selection_study.py --eval-seeds)"
+    groups = {}
+    for r in runs:
+        groups.setdefault(json.dumps(r["overrides"], sort_keys=True), []).append(r)
+    base = {r["eval_seed"]: r["minFDE_20"] for r in groups.get("{}", [])}
+    rows = ["| eq. 15-16 (SDD validation, K = 20) | keys | minADE_20 | minFDE_20 | change |",
+            "|---|---:|---:|---:|---:|"]
+    for key, rs in groups.items():
+        ov = json.loads(key)
+        name = (f"{ov.get('intent.selection_restarts', 8)} restarts x "
+                f"{ov.get('intent.kmeans_iters', 10)} iterations"
+                + (f", prefilter {tuple(ov['intent.prefilter'])}" if "intent.prefilter" in ov else ""))
+        a = [r["minADE_20"] for r in rs]
+        f = [r["minFDE_20"] for r in rs]
+        sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
+        rows.append(f"| {name} | {len(rs)} | {statistics.mean(a):.3f} ± {sd(a):.3f} | "
+                    f"{statistics.mean(f):.3f} ± {sd(f):.3f} | "
+                    f"{100 * (statistics.mean(f) / statistics.mean(base[r['eval_seed']] for r in rs) - 1):+.2f} % |")
+    return "\n".join(rows)
+
+
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
@@ -616,7 +647,8 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablat
           "tune": tune_table, "headline": headline_table, "perf": perf_table,
           "profile": profile_table, "py312": py312_table, "zoo": zoo_table, "calibration": calibration_table,
           "compact": compact_table,
-          "compact_fidelity": compact_fidelity_table, "choice": choice_table}
+          "compact_fidelity": compact_fidelity_table, "choice": choice_table,
+          "restarts": restarts_table}
 
 
 def doc_files():
