@@ -80,7 +80,10 @@ def main() -> None:
                   f"batch-1 {res['batch1_ms']:.1f} ms", flush=True)
     med = {n: {m: statistics.median(x[m] for x in rs) for m in ("testset_seconds", "batch1_ms")}
            for n, rs in runs.items()}
+    rev = lambda repo: subprocess.run(["git", "-C", repo, "rev-parse", "--short", "HEAD"],
+                                      capture_output=True, text=True).stdout.strip()
     record = {"old": str(Path(args.old).resolve()), "new": str(Path(args.new).resolve()),
+              "old_rev": rev(args.old), "new_rev": rev(args.new),
               "dataset": args.dataset, "rounds": args.rounds,
               "checkpoint": "each checkout's own" if args.own_checkpoints else args.checkpoint,
               "runs": runs, "median": med,

@@ -468,6 +468,14 @@ def perf_table():
                     ", ".join(f"{n}: {v:.0f}" for n, v in lat.items()) + " |")
         if "64" in lat and "80" in lat:
             rows.append(f"| latency at N = 80 / at N = 64 | {lat['80'] / lat['64']:.2f} |")
+    for path, what in (("results/bench_compare.json", "the same model"),
+                       ("results/bench_compare_shipped.json", "each with its own shipped model")):
+        c = _bench(path)
+        if c:
+            o, n = c["median"]["old"], c["median"]["new"]
+            rows.append(f"| `make bench OLD=DIR`, older code then this, back to back, {what}: test "
+                        f"set (s), batch-1 (ms) | {o['testset_seconds']:.2f} -> {n['testset_seconds']:.2f} "
+                        f"({c['speedup_testset']:.2f}x), {o['batch1_ms']:.1f} -> {n['batch1_ms']:.1f} |")
     m = b.get("machine") or {}
     if m:
         rows.append(f"| machine | {m.get('cpu', '?')}, {m.get('usable_cores', m.get('cores', '?'))} cores, "
