@@ -153,6 +153,9 @@ class IntentConfig:
         paper), 'kmedians' or 'facility' (aimed at the expected nearest distance, minFDE).
       selection_restarts: seeds tried by the random selections, the lowest objective kept.
       temperature: the inclination softmax of eq. 13 runs on scores / temperature.
+      soft_argmax_first: the soft-argmax point of eq. 14 (the best single L2 guess) always takes
+        the first of the K_p places, the most probable others follow; for K_p < K_e it is kept
+        even when its probability p_max ~ 1/N ranks it last.
     """
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
@@ -179,6 +182,7 @@ class IntentConfig:
     selection: str = "kmeans"
     selection_restarts: int = 1
     temperature: float = 1.0
+    soft_argmax_first: bool = False
 
     def check_k(self, k: int) -> None:
         """Refuse a number of futures the model cannot give, in a user's words."""

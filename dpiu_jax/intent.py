@@ -231,7 +231,9 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
 
     finite = jnp.isfinite(logit)
     p_final = masked_softmax(logit, finite)
-    top_p, idx = jax.lax.top_k(p_final, num_out)
+    rank = p_final.at[0].set(jnp.inf) if cfg.soft_argmax_first else p_final   # y_int[0] = y_max
+    _, idx = jax.lax.top_k(rank, num_out)
+    top_p = p_final[idx]
     return y_int[idx], top_p / jnp.sum(top_p)
 
 
@@ -255,7 +257,8 @@ def predict_intentions(coarse, scores, key: jax.Array, cfg: IntentConfig, num_ou
       num_out: K_p <= K_e, static.
 
     Returns:
-      intentions: [B, K_p, 2]; probs: [B, K_p], summing to 1, sorted descending. The
+      intentions: [B, K_p, 2]; probs: [B, K_p], summing to 1, sorted descending (with
+      ``cfg.soft_argmax_first`` the soft-argmax point comes first whatever its probability). The
       probability of each intention is p_final of eq. 21 renormalised over the top K_p:
       ``p_final ∝ p_int^zeta * p_pri^eta`` (temper) or ``p_int * p_pri``, or p_int when
       ``use_prior`` is False. p_int = [p_max (eq. 14); cluster masses (eq. 16)].

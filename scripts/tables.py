@@ -648,6 +648,30 @@ def restarts_table():
     return "\n".join(rows)
 
 
+def soft_argmax_first_table():
+    """Validation at K = 8 and 2 with eq. 14's point ranked first or by its probability, mean over
+    the evaluation keys of results/selection/soft_argmax_first/<d>_<on|off>_<key>.json
+    (experiments/soft_argmax_first.sh)."""
+    root = Path("results/selection/soft_argmax_first")
+    files = sorted(root.glob("*_off_*.json")) if root.exists() else []
+    if not files:
+        return "(not generated yet: run experiments/soft_argmax_first.sh)"
+    rows = ["| dataset (validation) | keys | K | ranked by probability ADE / FDE | soft-argmax first ADE / FDE | FDE change |",
+            "|---|---:|---:|---:|---:|---:|"]
+    for d in sorted({f.name.split("_off_")[0] for f in files}):
+        pairs = [(json.loads(f.read_text()), json.loads(on.read_text()))
+                 for f in sorted(root.glob(f"{d}_off_*.json"))
+                 for on in [root / f.name.replace("_off_", "_on_")] if on.exists()]
+        for k in (8, 2):
+            off = [headline(a, k) for a, _ in pairs]
+            on = [headline(b, k) for _, b in pairs]
+            mo = [statistics.mean(x[i] for x in off) for i in (0, 1)]
+            mn = [statistics.mean(x[i] for x in on) for i in (0, 1)]
+            rows.append(f"| {d} | {len(pairs)} | {k} | {mo[0]:.3f} / {mo[1]:.3f} | "
+                        f"{mn[0]:.3f} / {mn[1]:.3f} | {100 * (mn[1] / mo[1] - 1):+.1f} % |")
+    return "\n".join(rows)
+
+
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
@@ -656,7 +680,7 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablat
           "profile": profile_table, "py312": py312_table, "zoo": zoo_table, "calibration": calibration_table,
           "compact": compact_table,
           "compact_fidelity": compact_fidelity_table, "choice": choice_table,
-          "restarts": restarts_table}
+          "restarts": restarts_table, "soft_argmax_first": soft_argmax_first_table}
 
 
 def doc_files():

@@ -199,3 +199,27 @@ def test_inclination_is_the_chains_softmax_and_uniform_when_switched_off():
     _, pu, vu = intent.inclination(coarse, scores, dataclasses.replace(CFG, use_inclination=False))
     np.testing.assert_allclose(np.asarray(pu), 1.0 / n, rtol=1e-5)
     assert np.asarray(vu).all()
+
+
+def test_soft_argmax_first_keeps_the_best_single_guess():
+    """With `soft_argmax_first` the first intention is eq. 14's soft-argmax point (computed here
+    by hand as p @ points, as in the no-prior test), at K_p = 1 too, where the default keeps the
+    most probable cluster; at K_p = K_e both return the same set."""
+    c, s = blob_inputs(3)
+    base = dataclasses.replace(CFG, **SWITCHES[0])
+    first = dataclasses.replace(base, soft_argmax_first=True)
+    key = jax.random.PRNGKey(0)
+    y1, p1 = predict_intentions(c, s, key, first, 1)
+    y0, _ = predict_intentions(c, s, key, base, 1)
+    for b in range(3):
+        pi = np.exp(s[0][b] - s[0][b].max())
+        pi /= pi.sum()
+        np.testing.assert_allclose(np.asarray(y1)[b, 0], pi @ c[0][b], atol=1e-3)
+        assert np.linalg.norm(np.asarray(y0)[b, 0] - pi @ c[0][b]) > 1.0   # a blob, not the mean
+    np.testing.assert_allclose(p1, 1.0)
+    ya, pa = predict_intentions(c, s, key, base, 5)
+    yb, pb = predict_intentions(c, s, key, first, 5)
+    as_set = lambda y: sorted(map(tuple, np.round(np.asarray(y), 4)))
+    for b in range(3):
+        assert as_set(ya[b]) == as_set(yb[b])
+        np.testing.assert_allclose(sorted(np.asarray(pa)[b]), sorted(np.asarray(pb)[b]), rtol=1e-6)
