@@ -38,7 +38,7 @@ def mlp(layers: Sequence[Affine], x: jax.Array, first: int = 0) -> jax.Array:
     MLP on its input; first = 1: x is the activated first hidden layer (see `MLP`)."""
     n = len(layers)
     for i in range(first, n):
-        x = x @ layers[i].w + layers[i].b
+        x = affine(layers[i], x)
         if i < n - 1:
             x = jax.nn.relu(x)
     return x
@@ -79,10 +79,7 @@ class MLP(nn.Module):
         return tuple(layer.weights() for layer in self.layers)
 
     def __call__(self, x: jax.Array) -> jax.Array:
-        ws = self.weights()
-        for a in ws[:-1]:
-            x = jax.nn.relu(affine(a, x))
-        return affine(ws[-1], x)
+        return mlp(self.weights(), x)
 
 
 class ConvWeights(NamedTuple):
@@ -122,12 +119,17 @@ class GRUWeights(NamedTuple):
     hn: Affine
 
 
+def _gru_update(g: GRUWeights, h, xr, xz, xn) -> jax.Array:
+    """The new state from h [N, H] and the input maps xr, xz, xn (W_i x + b_i, [N, H])."""
+    r = jax.nn.sigmoid(xr + affine(g.hr, h))
+    z = jax.nn.sigmoid(xz + affine(g.hz, h))
+    n = jnp.tanh(xn + r * affine(g.hn, h))
+    return (1.0 - z) * n + z * h
+
+
 def gru_step(g: GRUWeights, h: jax.Array, x: jax.Array) -> jax.Array:
     """One step of `nn.GRUCell`, its operations in its order: h [N, H], x [N, C] -> [N, H]."""
-    r = jax.nn.sigmoid(affine(g.ir, x) + affine(g.hr, h))
-    z = jax.nn.sigmoid(affine(g.iz, x) + affine(g.hz, h))
-    n = jnp.tanh(affine(g.in_, x) + r * affine(g.hn, h))
-    return (1.0 - z) * n + z * h
+    return _gru_update(g, h, affine(g.ir, x), affine(g.iz, x), affine(g.in_, x))
 
 
 def gru_scan(g: GRUWeights, x: jax.Array, h0: Optional[jax.Array] = None) -> jax.Array:
@@ -172,10 +174,7 @@ def gru_constant_input(g: GRUWeights, x: jax.Array, h0: jax.Array, steps: int) -
     xr, xz, xn = affine(g.ir, x), affine(g.iz, x), affine(g.in_, x)
 
     def step(h, _):
-        r = jax.nn.sigmoid(xr + affine(g.hr, h))
-        z = jax.nn.sigmoid(xz + affine(g.hz, h))
-        n = jnp.tanh(xn + r * affine(g.hn, h))
-        h = (1.0 - z) * n + z * h
+        h = _gru_update(g, h, xr, xz, xn)
         return h, h
 
     return jnp.swapaxes(jax.lax.scan(step, h0, None, length=steps)[1], 0, 1)
