@@ -55,9 +55,10 @@ def profile(cfg, params, banks, batch, key, k, calls):
         _, cand = row(f"scale {r}: memory.retrieve (scores + top-k, chunked)",
                       lambda q, kk, v: memory.retrieve(q, kk, v, P), q, bank.keys, bank.valid)
         row(f"scale {r}: addresser W_m over the bank",
-            lambda p, kk: addr.apply(p, kk, method=Addresser.embed_memory), params["addr"][r], bank.keys)
+            lambda p, kk, vv: addr.apply(p, kk, vv, method=Addresser.memory_side), params["addr"][r],
+            bank.keys, bank.values)
         s = row(f"scale {r}: addresser scores (model.address)",
-                lambda p, q, kk, c: model.address(addr, p, q, kk, c), params["addr"][r], q, bank.keys, cand)
+                lambda p, q, bk, c: model.address(addr, p, q, bk, c), params["addr"][r], q, bank, cand)
         s = jnp.where((cand >= 0) & bank.valid[cand], s, -jnp.inf)
         s_top, j = row(f"scale {r}: top-{L} of the addresser scores", lambda s: jax.lax.top_k(s, L), s)
         n = intent.num_kept(L, ic)                           # A6: only the kept are decoded

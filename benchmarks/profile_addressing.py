@@ -42,7 +42,7 @@ def main(argv=None):
     eq, em = jax.random.normal(ks[0], (512, d)), jax.random.normal(ks[1], (m, d))
     emu = memory.unit(em)
     before = jax.jit(lambda eq, em, c: cosine(eq[:, None], em[c]))
-    now = jax.jit(lambda eq, emu, c: model.unit_cosine(memory.unit(eq), emu[c]))
+    now = jax.jit(lambda eq, emu, c: model.score_rows(memory.unit(eq), emu[c]))
     for p in (200, 225, 300):
         cand = jax.random.randint(ks[2], (512, p), 0, m)
         out["inference_ms"][f"P_{p}"] = {
@@ -54,6 +54,7 @@ def main(argv=None):
     addr = Addresser(dim=d, hidden=(128, 128))
     q, keys = jax.random.normal(ks[3], (b, d)), jax.random.normal(ks[4], (m, d))
     cand = jax.random.randint(ks[5], (b, p), 0, m)
+    bank = memory.Bank(keys, keys[:, : d // 2], None, None, None)   # address reads keys (values)
     label = jax.random.uniform(ks[2], (b, p))
     params = addr.init(ks[0], q, keys[:2][None].repeat(b, 0))
 
@@ -61,8 +62,8 @@ def main(argv=None):
         e = addr.apply(pa, keys, method=Addresser.embed_memory)[cand]
         return cosine(addr.apply(pa, q, method=Addresser.embed_query)[:, None], e)
     forms = {"before": old_scores,
-             "rows_normalised_first": lambda pa: model.address(addr, pa, q, keys, cand),
-             "contraction": lambda pa: model.address(addr, pa, q, keys, cand, contract=True)}
+             "rows_normalised_first": lambda pa: model.address(addr, pa, q, bank, cand),
+             "contraction": lambda pa: model.address(addr, pa, q, bank, cand, contract=True)}
     grads = {}
     for name, f in forms.items():
         g = jax.jit(jax.grad(lambda pa, f=f: ((f(pa) - label) ** 2).sum()))

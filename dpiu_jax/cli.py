@@ -55,13 +55,19 @@ EVALUATE_DOC = """Evaluate a trained DPIU model or a baseline on a dataset split
 
 def train_main(argv=None):
     ap = argparse.ArgumentParser(prog="dpiu-train", description=TRAIN_DOC, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dataset", default="synthetic",
-                    help="eth, hotel, univ, zara1, zara2, sdd, apolloscape, synthetic")
+    ap.add_argument("--dataset",
+                    help="eth, hotel, univ, zara1, zara2, sdd, apolloscape, synthetic (default "
+                         "synthetic, or the --init-from model's)")
     ap.add_argument("--config", help="config file (default configs/<dataset>.py)")
     ap.add_argument("--workdir", help="default runs/<dataset>")
     ap.add_argument("--data-root", help="folder with eth_ucy/, sdd/, apolloscape/ (default $DPIU_DATA or ./data)")
-    ap.add_argument("--stage", choices=["ae", "bank", "addr_warm", "addr", "gan"],
+    ap.add_argument("--stage", choices=["ae", "bank", "addr_warm", "addr", "gan", "chain", "joint"],
                     help="run only this stage (the earlier ones must be done)")
+    ap.add_argument("--init-from", metavar="MODEL",
+                    help="start from a trained model (a name such as zara1, a model dir or a "
+                         "workdir), with its config unless --config is given, and run the "
+                         "stages after its own: \"chain\" and \"joint\" (set "
+                         "train.chain_epochs, train.joint_epochs)")
     ap.add_argument("--seed", type=int, help="override train.seed")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config field, e.g. --set train.ae_epochs=5 (repeatable)")
@@ -85,9 +91,17 @@ def train_main(argv=None):
         from dpiu_jax import config as config_lib
         from dpiu_jax.train.loop import train_and_evaluate
 
-        cfg = load_config(args.config or args.dataset)
-        if cfg.data.dataset != args.dataset and args.config is None:
-            raise ValueError(f"config for {args.dataset} names dataset {cfg.data.dataset}")
+        if args.init_from and not args.config:
+            from dpiu_jax import checkpoint, models
+            cfg = config_lib.from_dict(checkpoint.read_model_meta(models.resolve(args.init_from))["config"])
+            if args.dataset and args.dataset != cfg.data.dataset:
+                raise ValueError(f"--init-from {args.init_from} is a {cfg.data.dataset} model, "
+                                 f"not {args.dataset}")
+        else:
+            args.dataset = args.dataset or "synthetic"
+            cfg = load_config(args.config or args.dataset)
+            if cfg.data.dataset != args.dataset and args.config is None:
+                raise ValueError(f"config for {args.dataset} names dataset {cfg.data.dataset}")
         overrides = config_lib.parse_overrides(args.set)
         if args.seed is not None:
             overrides["train.seed"] = args.seed
@@ -98,7 +112,8 @@ def train_main(argv=None):
         n_dev = jax.device_count() if jax.process_count() > 1 else args.devices
         mesh = parallel.make_mesh(n_dev) if n_dev > 1 or jax.process_count() > 1 else None
         train_and_evaluate(cfg, workdir, args.data_root, stage=args.stage,
-                           progress=not args.no_progress, mesh=mesh, tensorboard=args.tensorboard)
+                           progress=not args.no_progress, mesh=mesh, tensorboard=args.tensorboard,
+                           init_from=args.init_from)
 
 
 

@@ -75,6 +75,11 @@ class ModelConfig:
       mlp_hidden: hidden sizes of the intent decoders (MemoNet: 1024, 512, 1024).
       social_rounds: message-passing rounds after the initial edge (eq. 5-6).
       addresser_hidden: hidden sizes of the two addresser MLPs (eq. 10).
+      addresser: the score of eq. 10 (`nn.addresser.KINDS`): 'cosine' (MemoNet, in [-1, 1]),
+        'scaled' (the cosine times a learned inverse temperature) or 'attention' (a dot
+        product of the query's embedding with an embedding of the item's key and value).
+      candidate_hidden: hidden sizes of the addresser's candidate head, an MLP over the query
+        and each decoded coarse intention added to the inclination's logits (() = none).
       noise_dim, gen_hidden, dest_embed, disc_hidden: the cGAN (eq. 22-26).
       two_stage: the residual second decoding stage of MemoNet's intent decoder.
       nbr_fraction: the social encoder runs its trajectory encoder on at
@@ -90,6 +95,8 @@ class ModelConfig:
     mlp_hidden: tuple[int, ...] = (128, 128)
     social_rounds: int = 1
     addresser_hidden: tuple[int, ...] = (128, 128)
+    addresser: str = "cosine"
+    candidate_hidden: tuple[int, ...] = ()
     noise_dim: int = 8
     gen_hidden: int = 64
     dest_embed: int = 16
@@ -149,13 +156,17 @@ class IntentConfig:
         use_dropout: A6's dropout of the lowest-scored coarse intentions (False: keep all L^r).
         use_prior: the eq. 17-21 KDE prior (False: the probabilities are p_int alone).
       merge_eps: coarse intentions closer than this are merged in eq. 12 (0 = exact duplicates only).
+      dropout_threshold: dropout by inclination after eq. 13 (0: off): a merged candidate whose
+        p is below this times the uniform weight 1/N is dropped and p renormalised (the most
+        inclined candidate always stays); with use_dropout False it replaces the count.
       selection: how eq. 15-16 picks the K_e - 1 centres (`selection.METHODS`): 'kmeans' (the
         paper), 'kmedians' or 'facility' (aimed at the expected nearest distance, minFDE).
       selection_restarts: seeds tried by the random selections, the lowest objective kept.
       temperature: the inclination softmax of eq. 13 runs on scores / temperature.
-      soft_argmax_first: the soft-argmax point of eq. 14 (the best single L2 guess) always takes
-        the first of the K_p places, the most probable others follow; for K_p < K_e it is kept
-        even when its probability p_max ~ 1/N ranks it last.
+      soft_argmax_first_k: when K_p <= this, the soft-argmax point of eq. 14 (the best single
+        L2 guess) takes the first of the K_p places and the most probable others follow, so it
+        is kept even when its probability p_max ~ 1/N ranks it last (0: never; K_e: always,
+        which at K_p = K_e returns the same set).
     """
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
@@ -179,10 +190,11 @@ class IntentConfig:
     use_dropout: bool = True
     use_prior: bool = True
     merge_eps: float = 0.0
+    dropout_threshold: float = 0.0
     selection: str = "kmeans"
     selection_restarts: int = 1
     temperature: float = 1.0
-    soft_argmax_first: bool = False
+    soft_argmax_first_k: int = 0
 
     def check_k(self, k: int) -> None:
         """Refuse a number of futures the model cannot give, in a user's words."""
@@ -208,11 +220,26 @@ class TrainConfig:
       adv_weight: weight of the adversarial term in the generator loss.
       addr_batch_size: agents per step of the two addresser stages (0: batch_size). Larger
         batches amortise W_m over the whole bank, which every addresser step embeds.
+      chain_epochs: epochs of the "chain" stage (0: not run): the addressers trained through
+        the intent chain (`train.stages.chain_loss`) with the other networks frozen.
+      chain_lr: its Adam learning rate.
+      chain_weights: (w_nll, w_int, w_best), the weights of its three terms: the endpoint
+        likelihood under the inclination, the soft-argmax intention's distance and the best
+        of the K_e intentions' distance (`train.stages.chain_terms`).
+      chain_bandwidth: the kernel width h of its likelihood, which also scales its two
+        distances (data units; 0: `intent.kde_bandwidth`).
+      joint_epochs: epochs of the "joint" stage (0: not run), Section IV-B's fine-tuning of
+        all modules together (`train.stages.joint_loss`), after the chain stage.
+      joint_lr: its Adam learning rate (the paper: 1e-6), for both of its optax states.
+      joint_weights: (w_ae, w_chain, w_gen), the weights of the autoencoder loss, the chain
+        loss (its own terms weighted by `chain_weights`) and the generator's loss.
       eval_every: validate every this many epochs.
       patience: stop a validated stage once this many epochs have passed since its best
         validation score (0: always run all its epochs). The best state is kept either way.
       ckpt_every_steps: save a resumable checkpoint every this many steps.
       eval_seed: the fixed evaluation key.
+      val_max: the stages validate on at most this many validation samples, an evenly spaced
+        subset (0: the whole split).
     """
     seed: int = 0
     batch_size: int = 256
@@ -231,10 +258,18 @@ class TrainConfig:
     dest_noise: float = 5.0
     adv_weight: float = 0.05
     addr_batch_size: int = 0
+    chain_epochs: int = 0
+    chain_lr: float = 1e-3
+    chain_weights: tuple[float, ...] = (1.0, 0.0, 0.0)
+    chain_bandwidth: float = 0.0
+    joint_epochs: int = 0
+    joint_lr: float = 1e-6
+    joint_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
     eval_every: int = 1
     patience: int = 0
     ckpt_every_steps: int = 200
     eval_seed: int = 1234
+    val_max: int = 1024
 
 
 @dataclasses.dataclass(frozen=True)

@@ -151,6 +151,12 @@ def _inclination(coarse, scores, cfg: IntentConfig):
         p = masked_softmax(s_m, v_m)
     else:                                # uniform over the distinct (merged) items
         p = v_m / jnp.sum(v_m)
+    if cfg.dropout_threshold > 0:        # dropout by inclination: p below tau x uniform
+        n_m = jnp.sum(v_m)
+        v_m = v_m & (p * n_m >= cfg.dropout_threshold)
+        v_m = v_m.at[jnp.argmax(p)].set(True)          # the most inclined item always stays
+        p = jnp.where(v_m, p, 0.0)
+        p = p / jnp.sum(p)
     return y_all, s_all, v_all, s_m, v_m, p, tuple(seg)
 
 
@@ -231,7 +237,8 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
 
     finite = jnp.isfinite(logit)
     p_final = masked_softmax(logit, finite)
-    rank = p_final.at[0].set(jnp.inf) if cfg.soft_argmax_first else p_final   # y_int[0] = y_max
+    first = num_out <= cfg.soft_argmax_first_k
+    rank = p_final.at[0].set(jnp.inf) if first else p_final                   # y_int[0] = y_max
     _, idx = jax.lax.top_k(rank, num_out)
     top_p = p_final[idx]
     return y_int[idx], top_p / jnp.sum(top_p)
@@ -258,8 +265,8 @@ def predict_intentions(coarse, scores, key: jax.Array, cfg: IntentConfig, num_ou
 
     Returns:
       intentions: [B, K_p, 2]; probs: [B, K_p], summing to 1, sorted descending (with
-      ``cfg.soft_argmax_first`` the soft-argmax point comes first whatever its probability). The
-      probability of each intention is p_final of eq. 21 renormalised over the top K_p:
+      num_out <= ``cfg.soft_argmax_first_k`` the soft-argmax point comes first whatever its
+      probability). The probability of each intention is p_final of eq. 21 renormalised over the top K_p:
       ``p_final ∝ p_int^zeta * p_pri^eta`` (temper) or ``p_int * p_pri``, or p_int when
       ``use_prior`` is False. p_int = [p_max (eq. 14); cluster masses (eq. 16)].
     """

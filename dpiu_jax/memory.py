@@ -34,10 +34,10 @@ class Bank(NamedTuple):
 class ReadyBank(NamedTuple):
     """One scale's bank with its query-independent work done once (`model.prepare_banks`), for
     inference: unit_keys [M, 2F] (the keys divided by their norms, for the raw cosine),
-    unit_mem_emb [M, D] (the addresser's memory half W_m of eq. 10 on every key, divided by
-    its norm: the memory side of the addresser's cosine), values [M, F], valid [M]."""
+    mem_side [M, D] (`Addresser.memory_side` of every item: the query-independent factor of
+    the eq. 10 score), values [M, F], valid [M]."""
     unit_keys: jax.Array
-    unit_mem_emb: jax.Array
+    mem_side: jax.Array
     values: jax.Array
     valid: jax.Array
 
@@ -131,6 +131,19 @@ def filter_redundant(starts: jax.Array, dests: jax.Array, theta_his: float | jax
 # ----------------------------------------------------------------------------- banks
 
 
+def bank_rows(starts, dests, theta_his: float, theta_des: float, capacity: int) -> np.ndarray:
+    """The source rows `build_bank` keeps, in bank order: [n] int indices into its inputs
+    (n <= capacity). Host-side."""
+    keep = np.asarray(filter_redundant(jnp.asarray(np.asarray(starts), jnp.float32),
+                                       jnp.asarray(np.asarray(dests), jnp.float32),
+                                       theta_his, theta_des))
+    idx = np.nonzero(keep)[0]
+    n = idx.shape[0]
+    if n > capacity:
+        idx = idx[(np.arange(capacity) * n) // capacity]
+    return idx
+
+
 def build_bank(keys, values, starts, dests, theta_his: float, theta_des: float,
                capacity: int) -> Bank:
     """Filter with eq. 9 (`filter_redundant`, data order), then, if more than `capacity`
@@ -145,17 +158,16 @@ def build_bank(keys, values, starts, dests, theta_his: float, theta_des: float,
     Returns:
       Bank with leading dimension `capacity` (jax arrays).
     """
-    keys, values = np.asarray(keys), np.asarray(values)
-    starts, dests = np.asarray(starts), np.asarray(dests)
-    keep = np.asarray(filter_redundant(jnp.asarray(starts, jnp.float32),
-                                       jnp.asarray(dests, jnp.float32), theta_his, theta_des))
-    idx = np.nonzero(keep)[0]
-    n = idx.shape[0]
-    if n > capacity:
-        idx = idx[(np.arange(capacity) * n) // capacity]
+    idx = bank_rows(starts, dests, theta_his, theta_des, capacity)
+    return bank_from_rows(keys, values, starts, dests, idx, capacity)
+
+
+def bank_from_rows(keys, values, starts, dests, idx: np.ndarray, capacity: int) -> Bank:
+    """The bank of the source rows `idx` ([n] from `bank_rows`), padded to `capacity`."""
     n = idx.shape[0]
 
     def fit(x):
+        x = np.asarray(x)
         out = np.zeros((capacity,) + x.shape[1:], x.dtype)
         out[:n] = x[idx]
         return jnp.asarray(out)
@@ -213,8 +225,12 @@ def gather(bank: Bank, indices: jax.Array) -> Bank:
 
 
 def _normalize(x: jax.Array, eps: float = 1e-8) -> jax.Array:
+    """Rows divided by max(norm, eps), float32 at least, with a finite gradient at a zero row
+    (a bank's padding rows under a trained addresser)."""
     x = x.astype(jnp.result_type(x.dtype, jnp.float32))
-    return x / jnp.maximum(jnp.linalg.norm(x, axis=-1, keepdims=True), eps)
+    n2 = jnp.sum(x * x, axis=-1, keepdims=True)
+    norm = jnp.where(n2 > 0, jnp.sqrt(jnp.where(n2 > 0, n2, 1.0)), 0.0)
+    return x / jnp.maximum(norm, eps)
 
 
 @jax.jit
@@ -226,7 +242,8 @@ def unit(keys: jax.Array) -> jax.Array:
 
 @functools.partial(jax.jit, static_argnames=("k", "chunk_size", "unit_keys"))
 def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
-             chunk_size: int = RETRIEVE_CHUNK, unit_keys: bool = False) -> tuple[jax.Array, jax.Array]:
+             chunk_size: int = RETRIEVE_CHUNK, unit_keys: bool = False,
+             groups: tuple[jax.Array, jax.Array] | None = None) -> tuple[jax.Array, jax.Array]:
     """Top-k cosine similarity of each query against a bank, computed in chunks over M.
 
     A `lax.scan` over `M // chunk_size` chunks (plus one static remainder chunk when
@@ -244,6 +261,9 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
       queries: [B, D]; keys: [M, D]; valid: [M] bool; k: static (k <= M not required).
       chunk_size: static chunk length.
       unit_keys: static; True when `keys` are already `unit(keys)` (skips normalising them).
+      groups: optional (query_group [B] int, key_group [M] int): an item whose group equals
+        the query's is never returned (leave-one-out retrieval for training, where a bank
+        row's group is the track it was cut from and a query's its own track).
 
     Returns:
       scores: [B, k] float32 cosine similarities, best first; indices: [B, k] int32.
@@ -255,13 +275,16 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
     n_full, rem = m // cs, m % cs
     neg = jnp.array(-jnp.inf, q.dtype)
 
-    def chunk_sim(kc, vc):
+    def chunk_sim(kc, vc, gc=None):
         sim = q @ (kc if unit_keys else _normalize(kc)).T                    # [B, c]
-        return jnp.where(vc[None, :], sim, neg)
+        ok = vc[None, :] if gc is None else vc[None, :] & (gc[None, :] != groups[0][:, None])
+        return jnp.where(ok, sim, neg)
 
-    def merge(carry, kc, vc, start):
+    kg = None if groups is None else groups[1]
+
+    def merge(carry, kc, vc, gc, start):
         best_s, best_i = carry
-        all_s = jnp.concatenate([best_s, chunk_sim(kc, vc)], axis=1)         # [B, k + c]
+        all_s = jnp.concatenate([best_s, chunk_sim(kc, vc, gc)], axis=1)     # [B, k + c]
         top_s, pos = jax.lax.top_k(all_s, k)
         # Indices from the top-k positions (no [B, k + c] index array): the first k
         # positions are the running top-k, the rest are chunk rows.
@@ -270,7 +293,7 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
         return top_s, jnp.where(jnp.isfinite(top_s), top_i, -1)
 
     if n_full == 1 and rem == 0 and k <= m:  # the whole bank is one chunk: one top-k
-        top_s, pos = jax.lax.top_k(chunk_sim(keys, valid), k)
+        top_s, pos = jax.lax.top_k(chunk_sim(keys, valid, kg), k)
         return top_s, jnp.where(jnp.isfinite(top_s), pos.astype(jnp.int32), -1)
 
     carry = (jnp.full((b, k), neg), jnp.full((b, k), -1, jnp.int32))
@@ -279,11 +302,13 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
         start = (c * cs).astype(jnp.int32)
         kc = jax.lax.dynamic_slice_in_dim(keys, start, cs)
         vc = jax.lax.dynamic_slice_in_dim(valid, start, cs)
-        return merge(carry, kc, vc, start), None
+        gc = None if kg is None else jax.lax.dynamic_slice_in_dim(kg, start, cs)
+        return merge(carry, kc, vc, gc, start), None
 
     if n_full > 0:
         carry, _ = jax.lax.scan(step, carry, jnp.arange(n_full, dtype=jnp.int32))
     if rem > 0:
         start = n_full * cs
-        carry = merge(carry, keys[start:], valid[start:], jnp.int32(start))
+        carry = merge(carry, keys[start:], valid[start:], None if kg is None else kg[start:],
+                      jnp.int32(start))
     return carry

@@ -36,7 +36,9 @@ def modules(cfg: Config) -> Modules:
                             two_stage=m.two_stage,
                             nbr_fraction=m.nbr_fraction, pair_fraction=m.pair_fraction)
                for w in m.windows)
-    addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden) for _ in m.windows)
+    addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden, kind=m.addresser,
+                           value_dim=m.feat_dim, candidate_hidden=m.candidate_hidden)
+                 for _ in m.windows)
     return Modules(ae, addr, Generator(cfg.data.t_pred, 2 * m.feat_dim, m.noise_dim, m.gen_hidden,
                                        m.dest_embed),
                    Discriminator(m.disc_hidden))
@@ -66,7 +68,8 @@ def init_params(key: jax.Array, cfg: Config) -> dict:
         w = net.window
         ae.append(net.init(keys[2 * i], jnp.zeros((b, w, 2)), jnp.zeros((b, n, w, 2)),
                            jnp.ones((b, n), bool), jnp.zeros((b, 2, 2))))
-        addr.append(a.init(keys[2 * i + 1], jnp.zeros((b, 2 * f)), jnp.zeros((b, 3, 2 * f))))
+        addr.append(a.init(keys[2 * i + 1], jnp.zeros((b, 2 * f)), jnp.zeros((b, 3, 2 * f)),
+                           jnp.zeros((b, 3, f)), jnp.zeros((b, 3, 2))))
     gen = mods.gen.init(keys[-2], jnp.zeros((b, 2 * f)), jnp.zeros((b, 2)),
                         jnp.zeros((b, cfg.model.noise_dim)))
     disc = mods.disc.init(keys[-1], jnp.zeros((b, t + tp, 2)))
@@ -80,33 +83,34 @@ def encode(params: dict, inputs: Inputs, cfg: Config) -> tuple[jax.Array, ...]:
                  for net, p in zip(mods.ae, params["ae"]))
 
 
-def address(addr: Addresser, p, q: jax.Array, bank_keys: jax.Array, cand: jax.Array, *,
+def address(addr: Addresser, p, q: jax.Array, bank: memory.Bank, cand: jax.Array, *,
             contract: bool = False) -> jax.Array:
-    """Addresser scores (eq. 10) of queries q [B, D] against bank items cand [B, P].
+    """Addresser scores (eq. 10) of queries q [B, D] against bank items cand [B, P] -> [B, P].
 
-    The memory half W_m does not depend on the query, so it is applied to whichever is
-    smaller (a static choice from the shapes): the whole bank [M, D] once, normalised, then
-    gathered (training and batched evaluation, B x P > M), or only the B x P candidate rows
-    (small batches, e.g. batch-1 latency). Both give the same scores up to float round-off;
-    -1 candidates read row 0. On the whole-bank path the scores are the same floats as with
-    `ReadyBank`s; `contract=True` (the addresser's training step) takes the cosine as one
-    contraction instead, equal up to round-off, whose gradient is about half as costly."""
-    eq = addr.apply(p, q, method=Addresser.embed_query)                         # [B, D]
+    The memory side of the score does not depend on the query, so it is computed for whichever
+    is smaller (a static choice from the shapes): the whole bank [M, D] once, then gathered
+    (training and batched evaluation, B x P > M), or only the B x P candidate rows (small
+    batches, e.g. batch-1 latency). Both give the same scores up to float round-off; -1
+    candidates read row 0. On the whole-bank path the scores are the same floats as with
+    `ReadyBank`s; `contract=True` (the training steps) takes the product as one contraction
+    instead, equal up to round-off, whose gradient is about half as costly."""
+    qs = addr.apply(p, q, method=Addresser.query_side)                          # [B, D]
     rows = jnp.maximum(cand, 0)
-    if cand.size < bank_keys.shape[0]:
-        em = addr.apply(p, bank_keys[rows], method=Addresser.embed_memory)      # [B, P, D]
-        return cosine(eq[:, None], em)
-    em = memory.unit(addr.apply(p, bank_keys, method=Addresser.embed_memory))   # [M, D]
-    return unit_cosine(memory.unit(eq), em[rows], contract)
+    if cand.size < bank.keys.shape[0]:
+        ms = addr.apply(p, bank.keys[rows], bank.values[rows],
+                        method=Addresser.memory_side)                           # [B, P, D]
+        return score_rows(qs, ms)
+    ms = addr.apply(p, bank.keys, bank.values, method=Addresser.memory_side)    # [M, D]
+    return score_rows(qs, ms[rows], contract)
 
 
-def unit_cosine(eq: jax.Array, em: jax.Array, contract: bool = False) -> jax.Array:
-    """Cosine of unit rows eq [B, D] with unit rows em [B, P, D] -> [B, P]: a product and a
-    sum over D (the same floats as `nn.cosine` of the rows before their normalisation), or with
-    `contract` one einsum (equal up to round-off)."""
+def score_rows(qs: jax.Array, ms: jax.Array, contract: bool = False) -> jax.Array:
+    """The addresser score of query sides qs [B, D] with memory sides ms [B, P, D] -> [B, P]:
+    a product and a sum over D (for the "cosine" kind the same floats as `nn.cosine` of the
+    embeddings), or with `contract` one einsum (equal up to round-off)."""
     if contract:
-        return jnp.einsum("bd,bpd->bp", eq, em)
-    return (eq[:, None] * em).sum(-1)
+        return jnp.einsum("bd,bpd->bp", qs, ms)
+    return (qs[:, None] * ms).sum(-1)
 
 
 def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, ...]:
@@ -116,7 +120,7 @@ def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, .
     predictions are bit-identical either way)."""
     mods = modules(cfg)
     return tuple(ReadyBank(memory.unit(b.keys),
-                           memory.unit(a.apply(p, b.keys, method=Addresser.embed_memory)),
+                           a.apply(p, b.keys, b.values, method=Addresser.memory_side),
                            b.values, b.valid)
                  for a, p, b in zip(mods.addr, params["addr"], banks))
 
@@ -134,8 +138,11 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
     round-off, without materialising [B, n, ...] broadcasts of f_past and the past). Feed
     them to the chain with `chain_config(cfg)`.
 
-    Returns (coarse: tuple of [B, n_r, 2], scores: tuple of [B, n_r] (best first, -inf for a
-    missing candidate), f_past: tuple of [B, 2F]).
+    With a candidate head (`ModelConfig.candidate_hidden`) its score of each decoded intention
+    is added to the addresser's after the decoding (the kept set is the addresser's).
+
+    Returns (coarse: tuple of [B, n_r, 2], scores: tuple of [B, n_r] (best first by the
+    addresser's score, -inf for a missing candidate), f_past: tuple of [B, 2F]).
     """
     mods = modules(cfg)
     ic = cfg.intent
@@ -145,11 +152,11 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
         if isinstance(bank, ReadyBank):
             _, cand = memory.retrieve(q, bank.unit_keys, bank.valid, ic.prefilter[r],
                                       unit_keys=True)                            # [B, P]
-            eq = addr.apply(params["addr"][r], q, method=Addresser.embed_query)  # [B, D]
-            s = unit_cosine(memory.unit(eq), bank.unit_mem_emb[jnp.maximum(cand, 0)])
+            qs = addr.apply(params["addr"][r], q, method=Addresser.query_side)   # [B, D]
+            s = score_rows(qs, bank.mem_side[jnp.maximum(cand, 0)])
         else:
             _, cand = memory.retrieve(q, bank.keys, bank.valid, ic.prefilter[r])  # [B, P]
-            s = address(addr, params["addr"][r], q, bank.keys, cand)              # [B, P]
+            s = address(addr, params["addr"][r], q, bank, cand)                   # [B, P]
         s = jnp.where((cand >= 0) & bank.valid[cand], s, -jnp.inf)
         n = intent.num_kept(ic.num_retrieved[r], ic)         # A6: the top n of the top L
         s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
@@ -157,6 +164,8 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
         past = scale_inputs(inputs, net.window).past
         dest = net.apply(params["ae"][r], q, bank.values, idx, past,
                          method=IntentionNet.decode_dest)                       # eq. 11
+        if cfg.model.candidate_hidden:                       # the candidate head's judgement
+            s_top = s_top + addr.apply(params["addr"][r], q, dest, method=Addresser.candidate_score)
         coarse.append(dest)
         scores.append(s_top)
     return tuple(coarse), tuple(scores), feats
@@ -217,5 +226,5 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
-           "prepare_banks", "coarse_intentions", "chain_config",
+           "prepare_banks", "address", "score_rows", "coarse_intentions", "chain_config",
            "generate", "predict", "candidates", "output_frame", "intention_points", "discriminate", "cosine"]

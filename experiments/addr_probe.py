@@ -53,7 +53,7 @@ def main():
         total = 0.0
         for r, (q, bank) in enumerate(zip(feats, banks)):
             _, cand = memory.retrieve(q, bank.keys, bank.valid, args.train_prefilter)
-            s = model.address(mods.addr[r], addr_params[r], q, bank.keys, cand)
+            s = model.address(mods.addr[r], addr_params[r], q, bank, cand)
             d = jnp.linalg.norm(bank.dests[jnp.maximum(cand, 0)] - fut[:, None, -1], axis=-1)
             ok = (cand >= 0) & bank.valid[jnp.maximum(cand, 0)] & mask[:, None]
             if args.loss == "all":

@@ -46,6 +46,26 @@ VARIANTS = [   # the first 11 are indices 0-10 of results/selection/*.jsonl
     {"intent.selection_restarts": 2, "intent.kmeans_iters": 6},
     {"intent.selection_restarts": 2, "intent.kmeans_iters": 6, "intent.prefilter": (150, 200, 270)},
     {"intent.selection_restarts": 2, "intent.kmeans_iters": 6, "intent.prefilter": (120, 180, 240)},
+    # fewer decoded coarse intentions (A6's dropout keeps fewer, or fewer are retrieved), on
+    # top of the checkpoint's own settings (docs/performance.md)
+    {"intent.keep_frac": 0.5},
+    {"intent.keep_frac": 0.3},
+    {"intent.num_retrieved": (60, 90, 120), "intent.prefilter": (100, 120, 150)},
+    {"intent.num_retrieved": (60, 90, 120), "intent.prefilter": (100, 120, 150),
+     "intent.keep_frac": 0.5},
+    {"intent.num_retrieved": (40, 60, 80), "intent.prefilter": (80, 100, 120)},
+    {"intent.num_retrieved": (60, 90, 120), "intent.prefilter": (100, 120, 150),
+     "intent.selection_restarts": 4},
+    {"intent.num_retrieved": (60, 90, 120), "intent.prefilter": (100, 120, 150),
+     "intent.selection_restarts": 8, "intent.kmeans_iters": 10},
+    {"intent.num_retrieved": (80, 120, 160), "intent.prefilter": (120, 150, 200)},
+    # the chain's parts (docs/experiments.md): a spatial merge of eq. 12 (radius in the model
+    # frame), dropout by inclination instead of by count
+    {"intent.merge_eps": 0.05},
+    {"intent.merge_eps": 0.15},
+    {"intent.use_dropout": False, "intent.dropout_threshold": 0.5},
+    {"intent.use_dropout": False, "intent.dropout_threshold": 0.8},
+    {"intent.dropout_threshold": 0.8},
 ]
 
 

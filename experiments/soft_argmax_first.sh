@@ -13,6 +13,6 @@ for d in ${*:-sdd zara1}; do
     "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "$d" --split val --k 8 2 \
         --no-calibration --seed "$s" --json "$OUT/${d}_off_$s.json"
     "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "$d" --split val --k 8 2 \
-        --no-calibration --seed "$s" --set intent.soft_argmax_first=True --json "$OUT/${d}_on_$s.json"
+        --no-calibration --seed "$s" --set intent.soft_argmax_first_k=20 --json "$OUT/${d}_on_$s.json"
   done
 done

@@ -140,7 +140,8 @@ def test_merge_coarse_exact_and_eps():
 # variants (compiling the chain takes seconds on CPU); SWITCHES[0] is the no-prior check.
 SWITCHES = [
     dict(use_prior=False, use_dropout=False, omega_in_merge=False, use_multiscale=False),
-    dict(soft_argmax_mode="literal", prior_mode="literal", temper=False, omega_in_prior=False),
+    dict(soft_argmax_mode="literal", prior_mode="literal", temper=False, omega_in_prior=False,
+         dropout_threshold=0.5),
     dict(use_inclination=False, merge_eps=0.5),
 ]
 
@@ -201,13 +202,38 @@ def test_inclination_is_the_chains_softmax_and_uniform_when_switched_off():
     assert np.asarray(vu).all()
 
 
+def test_dropout_by_inclination_keeps_what_is_at_least_tau_times_uniform():
+    """`dropout_threshold`: after eq. 13, candidates with p < tau / N leave and p is
+    renormalised over the rest (NumPy on the same softmax); a threshold above every weight
+    keeps the most inclined candidate alone."""
+    coarse, scores = random_inputs(5)
+    base = dataclasses.replace(CFG, use_dropout=False)
+    pts, p, valid = (np.asarray(x) for x in intent.inclination(coarse, scores, base))
+    n = valid.sum(1, keepdims=True)
+    for tau in (0.5, 1.0):
+        _, pt, vt = (np.asarray(x) for x in intent.inclination(
+            coarse, scores, dataclasses.replace(base, dropout_threshold=tau)))
+        keep = valid & (p * n >= tau)
+        np.testing.assert_array_equal(vt, keep)
+        ref = np.where(keep, p, 0.0)
+        np.testing.assert_allclose(pt, ref / ref.sum(1, keepdims=True), rtol=1e-5, atol=1e-8)
+        assert 0 < keep.sum() < valid.sum()
+    _, pt, vt = (np.asarray(x) for x in intent.inclination(
+        coarse, scores, dataclasses.replace(base, dropout_threshold=1e9)))
+    np.testing.assert_array_equal(vt.sum(1), 1)
+    np.testing.assert_array_equal(np.argmax(vt, 1), np.argmax(p, 1))
+    np.testing.assert_allclose(pt.max(1), 1.0)
+
+
 def test_soft_argmax_first_keeps_the_best_single_guess():
-    """With `soft_argmax_first` the first intention is eq. 14's soft-argmax point (computed here
-    by hand as p @ points, as in the no-prior test), at K_p = 1 too, where the default keeps the
-    most probable cluster; at K_p = K_e both return the same set."""
+    """With K_p <= `soft_argmax_first_k` the first intention is eq. 14's soft-argmax point
+    (computed here by hand as p @ points, as in the no-prior test), at K_p = 1 too, where the
+    default keeps the most probable cluster; at K_p = K_e both return the same set; above the
+    threshold the order is the default's."""
     c, s = blob_inputs(3)
     base = dataclasses.replace(CFG, **SWITCHES[0])
-    first = dataclasses.replace(base, soft_argmax_first=True)
+    first = dataclasses.replace(base, soft_argmax_first_k=base.num_intentions)
+    upto2 = dataclasses.replace(base, soft_argmax_first_k=2)
     key = jax.random.PRNGKey(0)
     y1, p1 = predict_intentions(c, s, key, first, 1)
     y0, _ = predict_intentions(c, s, key, base, 1)
@@ -217,6 +243,9 @@ def test_soft_argmax_first_keeps_the_best_single_guess():
         np.testing.assert_allclose(np.asarray(y1)[b, 0], pi @ c[0][b], atol=1e-3)
         assert np.linalg.norm(np.asarray(y0)[b, 0] - pi @ c[0][b]) > 1.0   # a blob, not the mean
     np.testing.assert_allclose(p1, 1.0)
+    np.testing.assert_array_equal(predict_intentions(c, s, key, upto2, 1)[0], y1)
+    y3, _ = predict_intentions(c, s, key, upto2, 3)
+    np.testing.assert_array_equal(y3, predict_intentions(c, s, key, base, 3)[0])
     ya, pa = predict_intentions(c, s, key, base, 5)
     yb, pb = predict_intentions(c, s, key, first, 5)
     as_set = lambda y: sorted(map(tuple, np.round(np.asarray(y), 4)))

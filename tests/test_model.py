@@ -133,7 +133,8 @@ def test_addresser_scores_match_a_numpy_cosine_on_both_paths(batch):
     keys = jax.random.normal(jax.random.key(1), (m, d))
     q = jax.random.normal(jax.random.key(2), (batch, d))
     cand = jax.random.randint(jax.random.key(3), (batch, n_cand), -1, m)
-    got = np.asarray(model.address(addr, p, q, keys, cand))
+    bank = memory.Bank(keys, keys[:, : d // 2], None, None, None)
+    got = np.asarray(model.address(addr, p, q, bank, cand))
     eq = np.asarray(addr.apply(p, q, method=type(addr).embed_query), np.float64)
     em = np.stack([np.asarray(addr.apply(p, keys[i][None], method=type(addr).embed_memory)[0],
                               np.float64) for i in range(m)])
@@ -141,7 +142,7 @@ def test_addresser_scores_match_a_numpy_cosine_on_both_paths(batch):
     want = (eq[:, None] * rows).sum(-1) / (np.linalg.norm(eq, axis=-1)[:, None]
                                            * np.linalg.norm(rows, axis=-1))
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
-    fast = np.asarray(model.address(addr, p, q, keys, cand, contract=True))   # training's form
+    fast = np.asarray(model.address(addr, p, q, bank, cand, contract=True))   # training's form
     np.testing.assert_allclose(fast, want, rtol=1e-5, atol=1e-5)
 
 

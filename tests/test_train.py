@@ -9,6 +9,7 @@ import pytest
 
 from helpers import ROOT, tiny_config
 from dpiu_jax import checkpoint, evaluation, model
+from dpiu_jax import config as config_lib
 from dpiu_jax.data import load_split
 from dpiu_jax.train import loop, stages
 
@@ -21,7 +22,7 @@ def test_train_then_evaluate_end_to_end(trained):
     cfg, params, banks, meta = evaluation.load_checkpoint(trained)
     assert cfg == tiny_config()
     assert meta["versions"]["jax"] == jax.__version__ and meta["data"]["dataset"] == "synthetic"
-    assert set(meta["seconds"]) == {"ae", "bank", "addr_warm", "addr", "gan"}
+    assert set(meta["seconds"]) == {"ae", "bank", "addr_warm", "addr", "gan", "chain", "joint"}
     assert set(params) == {"ae", "addr", "gen"}        # the exported model: no discriminator
     _, p_old, _, _ = evaluation.load_checkpoint(trained, cfg_override=cfg)   # the config's shapes
     assert set(p_old) == set(params)
@@ -387,3 +388,54 @@ def test_cli_full_disk_ends_with_one_line_and_no_traceback(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith(f"error: the disk holding {tmp_path / 'ckpt'} is full"), r.stderr[-2000:]
+
+
+@pytest.mark.slow
+def test_init_from_a_trained_model_runs_only_the_chain_stage(trained, tmp_path):
+    """`--init-from`: the networks come from the model, the training banks are rebuilt from its
+    autoencoders (the same banks), only the chain stage trains, and an addresser whose memory
+    side changes shape (cosine/scaled -> attention) starts fresh there and nowhere else."""
+    cfg = config_lib.replace(tiny_config(), **{"model.addresser": "attention"})
+    meta = loop.train_and_evaluate(cfg, tmp_path, init_from=str(trained), progress=False,
+                                   log=lambda *_: None)
+    assert set(meta["seconds"]) == {"chain", "joint"} and meta["init_from"] == str(trained)
+    _, p0, b0, _ = evaluation.load_checkpoint(trained)
+    c1, p1, b1, _ = evaluation.load_checkpoint(tmp_path)
+    assert c1.model.addresser == "attention"
+    for part in ("ae", "gen"):
+        for x, y in zip(_leaves(p0[part]), _leaves(p1[part])):
+            np.testing.assert_array_equal(x, y)
+    for x, y in zip(_leaves(b0), _leaves(b1)):
+        np.testing.assert_array_equal(x, y)
+    q0, q1 = p0["addr"][0]["params"]["query_w"], p1["addr"][0]["params"]["query_w"]
+    assert jax.tree.structure(q0) == jax.tree.structure(q1)
+    wrong = config_lib.replace(tiny_config(), **{"model.feat_dim": 6})
+    with pytest.raises(ValueError, match="does not fit this config"):
+        loop.Trainer(wrong, tmp_path / "wrong", init_from=str(trained), progress=False,
+                     log=lambda *_: None)
+
+
+@pytest.mark.slow
+def test_cli_init_from_takes_the_models_config(trained, tmp_path):
+    """`train.py --init-from MODEL` trains with the model's own config (here with one field
+    overridden), and refuses a --dataset the model was not trained on, in one line."""
+    wd = tmp_path / "run"
+    r = _run("train.py", "--init-from", str(trained), "--workdir", str(wd), "--no-progress",
+             "--set", "train.chain_lr=0.0005")
+    assert r.returncode == 0, r.stderr[-2000:]
+    cfg, _, _, meta = evaluation.load_checkpoint(wd)
+    assert cfg == config_lib.replace(tiny_config(), **{"train.chain_lr": 0.0005})
+    assert set(meta["seconds"]) == {"chain", "joint"}
+    r = _run("train.py", "--init-from", str(trained), "--dataset", "eth", "--workdir", str(tmp_path / "x"))
+    assert r.returncode == 2 and "is a synthetic model, not eth" in r.stderr
+
+
+def test_validation_subset_is_evenly_spaced_and_val_max_0_is_the_whole_split():
+    cfg = tiny_config()
+    whole = load_split("synthetic", "val", None, cfg.data)
+    _, sub = loop.load_training_data(config_lib.replace(cfg, **{"train.val_max": 20}), None)
+    _, full = loop.load_training_data(config_lib.replace(cfg, **{"train.val_max": 0}), None)
+    assert len(whole) > 20 and len(sub) == 20 and len(full) == len(whole)
+    np.testing.assert_array_equal(sub.obs[0], whole.obs[0])
+    np.testing.assert_array_equal(sub.obs[-1], whole.obs[-1])
+    np.testing.assert_array_equal(full.obs, whole.obs)

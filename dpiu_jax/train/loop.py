@@ -27,16 +27,14 @@ from dpiu_jax.data.samples import concatenate
 from dpiu_jax import checkpoint
 from dpiu_jax.train import lock, parallel, stages
 
-VAL_MAX = 1024  # validation uses at most this many samples (an even, fixed subset)
-
-
 def load_training_data(cfg: Config, data_root):
     train = load_split(cfg.data.dataset, "train", data_root, cfg.data)
     if cfg.data.augment_reverse:
         train = concatenate([train, train.reversed()])
     val = load_split(cfg.data.dataset, "val", data_root, cfg.data)
-    if len(val) > VAL_MAX:
-        val = val.subset(np.linspace(0, len(val) - 1, VAL_MAX).astype(int))
+    n = cfg.train.val_max
+    if n and len(val) > n:                  # an even, fixed subset
+        val = val.subset(np.linspace(0, len(val) - 1, n).astype(int))
     return train, val
 
 
@@ -64,12 +62,17 @@ def fresh_run(cfg: Config, steps_per_epoch: int = 0) -> dict:
     cos = t.lr_schedule == "cosine"
     ae_steps = steps_per_epoch * t.ae_epochs if cos else 0
     gan_steps = steps_per_epoch * t.gan_epochs if cos else 0
+    joint = {k: p[k] for k in ("ae", "addr", "gen")}
     return {
         "ae": stages.make_state(p["ae"], t.ae_lr, t.clip, ae_steps), "ae_best": p["ae"],
         "addr": stages.make_state(p["addr"], t.addr_warm_lr, t.clip), "addr_best": p["addr"],
         "gen": stages.make_state(p["gen"], t.gen_lr, t.clip, gan_steps), "gen_best": p["gen"],
         "disc": stages.make_state(p["disc"], t.disc_lr, t.clip, gan_steps),
         "banks": model.empty_banks(cfg),
+        # the joint stage: the autoencoders, addressers and generator in one state, the
+        # discriminator in its own, both at train.joint_lr
+        "joint": stages.make_state(joint, t.joint_lr, t.clip), "joint_best": joint,
+        "joint_disc": stages.make_state(p["disc"], t.joint_lr, t.clip),
     }
 
 
@@ -90,10 +93,11 @@ def map_rows(samples, batch_size, fn) -> list[np.ndarray]:
 
 
 def build_banks(cfg: Config, ae_params, samples, bank_features=None,
-                capacity: int | None = None) -> tuple[tuple, list[str]]:
+                capacity: int | None = None, sources: list | None = None) -> tuple[tuple, list[str]]:
     """The memory banks of every scale (eq. 9) from the autoencoders `ae_params` over
     `samples` (`cfg.memory` thresholds; `capacity` defaults to `cfg.memory.capacity`).
     `bank_features`: the jitted `stages.bank_features` if the caller has one.
+    `sources`: a list that receives, per scale, the sample row of every bank item ([n] int).
     Returns (banks, one "scale w: n -> kept" message per scale)."""
     bf = bank_features or jax.jit(functools.partial(stages.bank_features, cfg=cfg))
     feats = map_rows(samples, cfg.train.batch_size,
@@ -101,27 +105,39 @@ def build_banks(cfg: Config, ae_params, samples, bank_features=None,
     mc, banks, msgs = cfg.memory, [], []
     for r, w in enumerate(cfg.model.windows):
         k, v, s, d = feats[4 * r: 4 * r + 4]
-        bank = memory.build_bank(k, v, s, d, mc.theta_his, mc.theta_des, capacity or mc.capacity)
+        rows = memory.bank_rows(s, d, mc.theta_his, mc.theta_des, capacity or mc.capacity)
+        bank = memory.bank_from_rows(k, v, s, d, rows, capacity or mc.capacity)
+        if sources is not None:
+            sources.append(rows)
         banks.append(bank)
         msgs.append(f"scale {w}: {len(k)} -> {int(np.asarray(bank.valid).sum())}")
     return tuple(banks), msgs
 
 
-def export_banks(cfg: Config, ae_params, train, banks: tuple | None, bank_features=None
-                 ) -> tuple[tuple, list[str]]:
+def export_banks(cfg: Config, ae_params, train, banks: tuple | None, bank_features=None,
+                 sources: list | None = None) -> tuple[tuple, list[str]]:
     """The banks an exported model ships: the training-time `banks` themselves, or, when
     `cfg.memory.export_augment` is set (or `banks` is None), banks rebuilt from
-    `bank_samples(train, augment)` at `cfg.memory.export_capacity` (MemoryConfig)."""
+    `bank_samples(train, augment)` at `cfg.memory.export_capacity` (MemoryConfig).
+    `sources`: as in `build_banks` (rows of `bank_samples(train, augment)`; rebuilds always)."""
     mc = cfg.memory
-    if not mc.export_augment and banks is not None:
+    if not mc.export_augment and banks is not None and sources is None:
         return banks, []
     return build_banks(cfg, ae_params, bank_samples(train, mc.export_augment), bank_features,
-                       capacity=mc.export_capacity or mc.capacity)
+                       capacity=mc.export_capacity or mc.capacity, sources=sources)
+
+
+def track_groups(samples) -> np.ndarray:
+    """One int per sample naming the track it was cut from ((scene, agent id); time-reversed
+    and mirrored copies keep their track): [S] int32, for leave-one-out retrieval."""
+    pairs = np.stack([np.asarray(samples.scene, np.float64), np.asarray(samples.agent_id)], 1)
+    return np.unique(pairs, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int32)
 
 
 class Trainer:
     def __init__(self, cfg: Config, workdir: str | Path, data_root=None, log: Callable = print,
-                 progress: bool = True, mesh=None, tensorboard: bool = False):
+                 progress: bool = True, mesh=None, tensorboard: bool = False,
+                 init_from: str | None = None):
         self.cfg, self.workdir, self.log, self.progress = cfg, Path(workdir), log, progress
         self.tb = None
         # mesh: optional `parallel.make_mesh(n)`; batches are sharded over it, states replicated.
@@ -156,12 +172,44 @@ class Trainer:
                 raise checkpoint.CheckpointError(
                     f"{self.workdir}/ckpt holds a run with another config; use a new --workdir")
             self.meta = meta
+            init_from = None
             self.log(f"[resume] stage {stages.STAGES[min(meta['stage'], len(stages.STAGES) - 1)]}"
                      f" epoch {meta['epoch']} batch {meta['batch']} (step {meta['step']})")
         self.key = jax.random.key(cfg.train.seed)
-        self._frozen = None
+        self._frozen = self._chain = self._chain_banks = self._tracks = None
         self._clock = None      # when the running stage's time was last added to meta["seconds"]
         self._jit()
+        if init_from is not None:
+            self._init_from(init_from)
+
+    def _init_from(self, path: str):
+        """Start from a trained model (a name, model dir or workdir): its networks become the
+        best states of the stages before "chain" (parameters the config adds, e.g. an
+        addresser's learned scale, keep their fresh values), the training banks are rebuilt
+        from its autoencoders (eq. 9), and the run goes on at the "chain" stage."""
+        from dpiu_jax import evaluation
+        _, loaded, _, _ = evaluation.load_checkpoint(path)
+        fresh = best_params(self.run)
+        got = dict(jax.tree_util.tree_flatten_with_path(loaded)[0])
+        leaves, tree = jax.tree_util.tree_flatten_with_path(fresh)
+        out = []
+        for kp, x in leaves:
+            y = got.get(kp)
+            name = jax.tree_util.keystr(kp)
+            if y is not None and y.shape == x.shape:
+                out.append(jax.numpy.asarray(y, x.dtype))
+            elif name.startswith(("['addr']", "['disc']")):
+                out.append(x)
+            else:
+                raise ValueError(f"{path}: its parameter {name} does not fit this config "
+                                 f"({None if y is None else y.shape} against {x.shape})")
+        p = jax.tree_util.tree_unflatten(tree, out)
+        self.run.update(ae_best=p["ae"], addr_best=p["addr"], gen_best=p["gen"])
+        self.run["disc"] = self.run["disc"].replace(params=p["disc"])
+        self.run["banks"], msgs = build_banks(self.cfg, p["ae"], self.train, self.bank_features)
+        self.meta["stage"] = stages.STAGES.index("chain")
+        self.meta["init_from"] = str(path)
+        self.log(f"[init] networks from {path}; training banks rebuilt: " + ", ".join(msgs))
 
     # ------------------------------------------------------------------ jitted functions
     def _jit(self):
@@ -175,10 +223,14 @@ class Trainer:
         self.int_eval = jax.jit(functools.partial(stages.intention_eval, cfg=cfg, k=cfg.intent.num_intentions))
         self.gan_step = jax.jit(functools.partial(stages.gan_step, cfg=cfg))
         self.pred_eval = jax.jit(functools.partial(stages.predict_eval, cfg=cfg, k=cfg.intent.num_intentions))
+        self.chain_features = jax.jit(functools.partial(stages.chain_features, cfg=cfg))
+        self.chain_step = jax.jit(functools.partial(stages.chain_step, cfg=cfg))
+        self.joint_step = jax.jit(functools.partial(stages.joint_step, cfg=cfg))
         if self.mesh is not None:
             self.run = parallel.replicate(self.run, self.mesh)
             dp = functools.partial(parallel.data_parallel, mesh=self.mesh)
             self.ae_step, self.gan_step = dp(self.ae_step), dp(self.gan_step)
+            self.chain_step, self.joint_step = dp(self.chain_step), dp(self.joint_step)
             self.addr_steps = {w: dp(f) for w, f in self.addr_steps.items()}
             (self.ae_eval, self.bank_features, self.frozen_features, self.int_eval,
              self.pred_eval) = (dp(f, gather=True) for f in (
@@ -301,7 +353,9 @@ class Trainer:
 
     def _current(self, name: str):
         return {"ae": lambda: self.run["ae"].params, "addr_warm": lambda: self.run["addr"].params,
-                "addr": lambda: self.run["addr"].params, "gan": lambda: self.run["gen"].params}[name]()
+                "addr": lambda: self.run["addr"].params, "gan": lambda: self.run["gen"].params,
+                "chain": lambda: self.run["addr"].params,
+                "joint": lambda: self.run["joint"].params}[name]()
 
     def stage_ae(self):
         def step(batch, rows, key):
@@ -327,11 +381,12 @@ class Trainer:
         self.log("[bank] items kept after the eq. 9 filter: " + ", ".join(msgs))
         self._log_metrics({"stage": "bank", "sizes": msgs})
 
-    def _int_validate(self):
+    def _int_validate(self, banks=None):
         params = {"ae": self.run["ae_best"], "addr": self.run["addr"].params}
         key = jax.random.key(self.cfg.train.eval_seed)
+        banks = self.run["banks"] if banks is None else banks
         (err,) = map_rows(self.val, self.cfg.train.batch_size,
-                          lambda b, i: self.int_eval(params, self.run["banks"], b, jax.random.fold_in(key, i)))
+                          lambda b, i: self.int_eval(params, banks, b, jax.random.fold_in(key, i)))
         return {"val_intent_minFDE": float(err.mean()), "val_score": float(err.mean())}
 
     def frozen(self, rows: np.ndarray, full_scale_query: bool = False):
@@ -385,21 +440,135 @@ class Trainer:
             return logs["traj_loss"]
 
         def validate():
-            params = dict(best_params(self.run), gen=self.run["gen"].params)
-            key = jax.random.key(self.cfg.train.eval_seed)
-            ade, fde, afde = map_rows(self.val, self.cfg.train.batch_size,
-                                      lambda b, i: self.pred_eval(params, self.run["banks"], b,
-                                                                  jax.random.fold_in(key, i)))
-            k = self.cfg.intent.num_intentions
-            return {f"val_minADE_{k}": float(ade.mean()), f"val_minFDE_{k}": float(fde.mean()),
-                    f"val_ADE_at_minFDE_{k}": float(afde.mean()), "val_score": float(ade.mean() + fde.mean())}
+            return self._pred_validate(dict(best_params(self.run), gen=self.run["gen"].params),
+                                       self.run["banks"])
 
         self._epochs("gan", self.cfg.train.gan_epochs, step, validate, "gen_best")
 
+    def _pred_validate(self, params, banks):
+        """The whole pipeline on the validation split at K = intent.num_intentions; the score
+        is minADE + minFDE."""
+        key = jax.random.key(self.cfg.train.eval_seed)
+        ade, fde, afde = map_rows(self.val, self.cfg.train.batch_size,
+                                  lambda b, i: self.pred_eval(params, banks, b,
+                                                              jax.random.fold_in(key, i)))
+        k = self.cfg.intent.num_intentions
+        return {f"val_minADE_{k}": float(ade.mean()), f"val_minFDE_{k}": float(fde.mean()),
+                f"val_ADE_at_minFDE_{k}": float(afde.mean()),
+                "val_score": float(ade.mean() + fde.mean())}
+
+    def _chain_bank(self):
+        """The bank the chain and joint stages train on, once per process: the bank the model
+        ships with (`export_banks`, with `memory.export_augment` built from copies of the
+        training samples), every row carrying the track of the sample it was built from
+        (`track_groups`; copies keep theirs), for leave-one-out retrieval. Sets
+        `_chain_banks` and `_tracks` = (the training samples' tracks [N], per scale the bank
+        rows' [M]); returns export_banks' messages."""
+        tracks = track_groups(bank_samples(self.train, self.cfg.memory.export_augment))
+        sources: list = []
+        banks, msgs = export_banks(self.cfg, self.run["ae_best"], self.train, None,
+                                   self.bank_features, sources=sources)
+        bank_groups = []
+        for src, bank in zip(sources, banks):
+            g = np.full(bank.valid.shape[0], -1, np.int32)
+            g[:len(src)] = tracks[src]
+            bank_groups.append(g)
+        # bank_samples puts the originals first
+        self._tracks = (tracks[:len(self.train)], jax.device_put(tuple(bank_groups)))
+        self._chain_banks = banks
+        return msgs
+
+    def _validate_start(self, name: str, validate: Callable):
+        """Epoch 0 of a fine-tuning stage: its starting point is validated and competes for
+        the stage's best state."""
+        self.meta.setdefault("best_epoch", {})[name] = 0
+        val = validate()
+        self.meta["best"][name] = val["val_score"]
+        self._log_metrics({"stage": name, "epoch": 0, **val})
+        self.log(f"[{name}] epoch 0 " + " ".join(f"{k}={v:.4f}" for k, v in val.items()))
+
+    def _build_chain(self):
+        """The chain stage's data, once per process: the whole split's leave-one-out
+        candidates on `_chain_bank`, decoded by the frozen autoencoders. Sets `_chain`."""
+        t0, cfg, bs = time.time(), self.cfg, self.cfg.train.batch_size
+        msgs = self._chain_bank()
+        banks, (groups, bank_groups) = self._chain_banks, self._tracks
+        out = []
+        for idx in epoch_batches(len(self.train), bs, shuffle=False):
+            rows, mask = padded_rows(idx, bs)
+            vals = jax.tree.leaves(self.chain_features(
+                self.run["ae_best"], banks, bank_groups, batch_from_samples(self.train, idx, bs),
+                groups[rows]))
+            out.append([np.asarray(v)[mask] for v in vals])
+        out = [np.concatenate(c) for c in zip(*out)]
+        n = len(cfg.model.windows)
+        self._chain = stages.ChainData(tuple(out[:n]), tuple(out[n:2 * n]), tuple(out[2 * n:]))
+        self.log(f"[chain] bank: {', '.join(msgs)}; leave-one-out candidates of "
+                 f"{len(self.train)} training samples decoded in {time.time() - t0:.1f} s")
+
+    def stage_chain(self):
+        t = self.cfg.train
+        if t.chain_epochs <= 0:
+            return
+        if self._chain is None:
+            self._build_chain()
+        validate = lambda: self._int_validate(self._chain_banks)  # noqa: E731
+        if self.meta["epoch"] == 0 and self.meta["batch"] == 0:   # its own optimizer state
+            self.run["addr"] = stages.make_state(self.run["addr_best"], t.chain_lr, t.clip)
+            self._validate_start("chain", validate)
+
+        def step(batch, rows, key):
+            data = jax.tree.map(lambda a: a[rows], self._chain)
+            self.run["addr"], loss, _ = self.chain_step(self.run["addr"], self._chain_banks,
+                                                        batch, data, key)
+            return loss
+        self._epochs("chain", t.chain_epochs, step, validate, "addr_best",
+                     batch_size=t.addr_batch_size)
+
+    def stage_joint(self):
+        """All modules fine-tuned together (Section IV-B, `stages.joint_step`) on the chain
+        stage's bank, which stays as the starting autoencoders built it (at the small learning
+        rate of this stage their features move little); each validation, and the export,
+        rebuild the shipped bank with the current autoencoders."""
+        t = self.cfg.train
+        if t.joint_epochs <= 0:
+            return
+        if self._tracks is None:
+            msg = self._chain_bank()
+            self.log("[joint] bank: " + ", ".join(msg))
+
+        def validate():
+            p = self.run["joint"].params
+            banks, _ = export_banks(self.cfg, p["ae"], self.train, None, self.bank_features)
+            return self._pred_validate(dict(p, disc=self.run["joint_disc"].params), banks)
+
+        if self.meta["epoch"] == 0 and self.meta["batch"] == 0:   # start from the best states
+            start = {k: self.run[f"{k}_best"] for k in ("ae", "addr", "gen")}
+            self.run["joint"] = stages.make_state(start, t.joint_lr, t.clip)
+            self.run["joint_disc"] = stages.make_state(self.run["disc"].params, t.joint_lr, t.clip)
+            self.run["joint_best"] = start
+            self._validate_start("joint", validate)
+
+        def step(batch, rows, key):
+            self.run["joint"], self.run["joint_disc"], logs = self.joint_step(
+                self.run["joint"], self.run["joint_disc"], self._chain_banks, self._tracks[1],
+                batch, stages.Tracks(self._tracks[0][rows]), key)
+            return logs["loss"]
+        self._epochs("joint", t.joint_epochs, step, validate, "joint_best")
+        best = self.run["joint_best"]
+        self.run.update(ae_best=best["ae"], addr_best=best["addr"], gen_best=best["gen"])
+        self.run["disc"] = self.run["disc"].replace(params=self.run["joint_disc"].params)
+        # the autoencoders changed: the training banks follow them, and export rebuilds its own
+        self.run["banks"], _ = build_banks(self.cfg, best["ae"], self.train, self.bank_features)
+        self._chain_banks = None
+
     def export(self):
         meta = {k: self.meta[k] for k in ("config", "versions", "data", "best", "seconds", "step")}
-        banks, msgs = export_banks(self.cfg, self.run["ae_best"], self.train, self.run["banks"],
-                                   self.bank_features)
+        if self._chain_banks is not None:    # the chain stage built the exported banks already
+            banks, msgs = self._chain_banks, []
+        else:
+            banks, msgs = export_banks(self.cfg, self.run["ae_best"], self.train,
+                                       self.run["banks"], self.bank_features)
         if msgs:
             self.log("[export] bank of the exported model: " + ", ".join(msgs))
         checkpoint.save_model(self.workdir, best_params(self.run), banks, meta,
@@ -409,8 +578,9 @@ class Trainer:
 
 def train_and_evaluate(cfg: Config, workdir, data_root=None, stage: str | None = None,
                        log: Callable = print, progress: bool = True, mesh=None,
-                       tensorboard: bool = False) -> dict:
+                       tensorboard: bool = False, init_from: str | None = None) -> dict:
     """Train every stage (or only `stage`, if the earlier ones are done) and export the model.
-    `mesh` (optional, `parallel.make_mesh`): data-parallel over its devices."""
+    `mesh` (optional, `parallel.make_mesh`): data-parallel over its devices. `init_from`: a
+    trained model whose networks the run starts from (`Trainer._init_from`)."""
     return Trainer(cfg, workdir, data_root, log, progress, mesh=mesh,
-                   tensorboard=tensorboard).run_all(only=stage)
+                   tensorboard=tensorboard, init_from=init_from).run_all(only=stage)

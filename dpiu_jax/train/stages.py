@@ -3,7 +3,12 @@
 Stages: "ae" (intention autoencoders of all scales, eq. 7-8), "bank" (memory banks, eq. 9;
 no gradient steps), "addr_warm" / "addr" (the addresser: identity warm-up, then the distance
 pseudo-label, eq. 10), "gan" (the cGAN with separate generator / discriminator states,
-eq. 22-26).
+eq. 22-26), "chain" (the addresser trained through the intent chain, eq. 10-16: the
+likelihood of the true endpoint under the inclination-weighted coarse intentions, the
+soft-argmax intention and the best of the K_e intentions, on leave-one-out retrievals),
+"joint" (Section IV-B's fine-tuning of all modules together at a small learning rate: the
+autoencoders, addressers and generator on L_int + the chain loss + L_traj / L_adv, the
+discriminator on its own state).
 """
 from __future__ import annotations
 
@@ -14,13 +19,14 @@ import jax.numpy as jnp
 import optax
 from flax.training import train_state
 
-from dpiu_jax import memory, metrics, model
+from dpiu_jax import kmeans, memory, metrics, model
+from dpiu_jax.kde import masked_softmax
 from dpiu_jax.batch import Batch
 from dpiu_jax.config import Config
 from dpiu_jax.nn import Addresser, Discriminator, IntentionNet
 from dpiu_jax.transforms import Inputs, future_to_frame, normalize, random_rotate
 
-STAGES = ("ae", "bank", "addr_warm", "addr", "gan")
+STAGES = ("ae", "bank", "addr_warm", "addr", "gan", "chain", "joint")
 
 
 def make_state(params, lr: float, clip: float, decay_steps: int = 0) -> train_state.TrainState:
@@ -49,13 +55,20 @@ def prepare(batch: Batch, cfg: Config, key: jax.Array | None):
 # ----------------------------------------------------------------------------- stage 1: ae
 def ae_loss(ae_params, inputs: Inputs, fut, mask, cfg: Config):
     """Sum over scales of MSE(destination) + MSE(past reconstruction) (eq. 8 + MemoNet)."""
-    total = 0.0
+    return _ae_terms(ae_params, inputs, fut, mask, cfg)[0]
+
+
+def _ae_terms(ae_params, inputs: Inputs, fut, mask, cfg: Config):
+    """`ae_loss` and, from the same pass, the queries f_past^r of every scale (tuple of
+    [B, 2F], what `model.encode` gives)."""
+    total, feats = 0.0, []
     for net, p in zip(model.modules(cfg).ae, ae_params):
         si = model.scale_inputs(inputs, net.window)
-        dest, recon, _, _ = net.apply(p, si.past, si.nbr, si.nbr_mask, fut[:, -2:])
+        dest, recon, key, _ = net.apply(p, si.past, si.nbr, si.nbr_mask, fut[:, -2:])
         per = ((dest - fut[:, -1]) ** 2).mean(-1) + ((recon - si.past) ** 2).mean((-1, -2))
         total = total + masked_mean(per, mask)
-    return total
+        feats.append(key)
+    return total, tuple(feats)
 
 
 def ae_step(state, batch: Batch, key, cfg: Config):
@@ -125,11 +138,12 @@ def addr_loss(addr_params, banks, frozen: Frozen, fut, mask, cfg: Config, warm: 
         q = jax.lax.stop_gradient(q)
         if warm:
             eq = ((a.apply(p, q, method=Addresser.embed_query) - q) ** 2).mean(-1)
-            em = ((a.apply(p, bank.keys, method=Addresser.embed_memory) - bank.keys) ** 2).mean(-1)
+            em = a.apply(p, bank.keys, bank.values, method=Addresser.embed_memory)
+            em = ((em - bank.keys) ** 2).mean(-1)
             em = (em * bank.valid).sum() / jnp.maximum(bank.valid.sum(), 1)
             total = total + masked_mean(eq, mask) + em
         else:
-            s = model.address(a, p, q, bank.keys, cand, contract=True)      # [B, P]
+            s = model.address(a, p, q, bank, cand, contract=True)           # [B, P]
             d = jnp.linalg.norm(bank.dests[cand] - fut[:, None, -1], axis=-1)
             label = jnp.maximum(0.0, (thr - d) / thr)
             m = (d <= thr) & (cand >= 0) & bank.valid[cand] & mask[:, None]
@@ -157,6 +171,117 @@ def intention_eval(params, banks, batch: Batch, key, cfg: Config, k: int):
     return err * frame.scale
 
 
+# ---------------------------------------------------------------- stage 5: the intent chain
+class ChainData(NamedTuple):
+    """What the chain stage needs of a training sample, per scale: the query f_past^r [B, 2F],
+    its `intent.prefilter[r]` raw-cosine candidates [B, P_r] retrieved *leave-one-out* (no
+    bank item cut from the sample's own track, `memory.retrieve(groups=...)`), and the coarse
+    intentions the frozen decoder makes of them (eq. 11) [B, P_r, 2], normalised frame.
+    Computed once for the training split (`chain_features`), gathered per batch."""
+    query: tuple
+    cand: tuple
+    points: tuple
+    per_row = True
+
+
+def _chain_data(ae_params, banks, bank_groups, inputs: Inputs, feats, groups,
+                cfg: Config) -> ChainData:
+    """`ChainData` of normalised inputs and their queries `feats` (per scale [B, 2F]),
+    differentiable in `ae_params` through the queries and the decoded intentions (the
+    retrieval itself picks indices and passes no gradient)."""
+    cand, points = [], []
+    for r, (net, p, q, bank) in enumerate(zip(model.modules(cfg).ae, ae_params, feats, banks)):
+        _, c = memory.retrieve(jax.lax.stop_gradient(q), bank.keys, bank.valid,
+                               cfg.intent.prefilter[r], groups=(groups, bank_groups[r]))
+        past = model.scale_inputs(inputs, net.window).past
+        points.append(net.apply(p, q, bank.values, c, past, method=IntentionNet.decode_dest))
+        cand.append(c)
+    return ChainData(tuple(feats), tuple(cand), tuple(points))
+
+
+def chain_features(ae_params, banks, bank_groups, batch: Batch, groups, cfg: Config) -> ChainData:
+    """`ChainData` of a batch; bank_groups: per scale [M] int (the track of every bank row),
+    groups: [B] int (the batch rows' tracks)."""
+    inputs = prepare(batch, cfg, None)[0]
+    feats = model.encode({"ae": ae_params}, inputs, cfg)
+    return _chain_data(ae_params, banks, bank_groups, inputs, feats, groups, cfg)
+
+
+def chain_logits(addr_params, banks, data: ChainData, cfg: Config):
+    """The inclination's logits over every candidate of the used scales, concatenated, as eq.
+    12-13 form them at inference (the addresser's scores plus its candidate head's, x omega^r
+    with `omega_in_merge`, / temperature):
+    -> logits [B, N] (-inf for a missing candidate), points [B, N, 2]."""
+    mods, ic = model.modules(cfg), cfg.intent
+    n_scales = len(banks) if ic.use_multiscale else 1
+    logits, points = [], []
+    for r in range(n_scales):
+        bank, c = banks[r], data.cand[r]
+        q = data.query[r]
+        s = model.address(mods.addr[r], addr_params[r], q, bank, c, contract=True)   # [B, P]
+        if cfg.model.candidate_hidden:
+            s = s + mods.addr[r].apply(addr_params[r], q, data.points[r],
+                                       method=Addresser.candidate_score)
+        if ic.omega_in_merge:
+            s = s * ic.omega[r]
+        s = s / ic.temperature
+        ok = (c >= 0) & bank.valid[jnp.maximum(c, 0)]
+        logits.append(jnp.where(ok, s, -jnp.inf))
+        points.append(data.points[r])
+    return jnp.concatenate(logits, 1), jnp.concatenate(points, 1)
+
+
+def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True):
+    """The three per-agent terms of the chain loss (all differentiable in the logits):
+
+    - nll: -log sum_i p_i N(truth; y_i, h^2 I), p = softmax(logits) (eq. 13), h =
+      `chain_bandwidth` (`metrics.endpoint_nll`): the calibration of the inclination.
+    - int: |y_max - truth| / h, y_max = sum_i p_i y_i, the soft-argmax intention (eq. 14).
+    - best: min over the K_e intentions (y_max and the centres of the p-weighted k-means of
+      eq. 15-16, fixed Lloyd iterations from a k-means++ start) of |y_k - truth| / h: the
+      best-of-K distance that minFDE_K measures (0 unless `best_of_k`).
+
+    logits [B, N] (-inf = missing), points [B, N, 2], truth [B, 2] -> three [B]."""
+    h = chain_bandwidth(cfg)
+    valid = jnp.isfinite(logits)
+    p = masked_softmax(jnp.where(valid, logits, 0.0), valid)
+    nll = metrics.endpoint_nll(points, p, truth, h)
+    y_max = jnp.einsum("bn,bnd->bd", p, points)
+    l_int = jnp.linalg.norm(y_max - truth, axis=-1) / h
+    if not best_of_k:
+        return nll, l_int, jnp.zeros_like(nll)
+    k_e, iters = cfg.intent.num_intentions, cfg.intent.kmeans_iters
+    keys = jax.random.split(key, logits.shape[0])
+    centers = jax.vmap(lambda y, w, k: kmeans.kmeans(y, w, k, k_e - 1, iters)[0])(points, p, keys)
+    ints = jnp.concatenate([y_max[:, None], centers], 1)                       # [B, K_e, 2]
+    d = jnp.sqrt(jnp.sum((ints - truth[:, None]) ** 2, -1) + 1e-12)
+    return nll, l_int, jnp.min(d, -1) / h
+
+
+def chain_bandwidth(cfg: Config) -> float:
+    """h of the chain loss (`train.chain_bandwidth`, 0 = `intent.kde_bandwidth`), data units."""
+    return float(cfg.train.chain_bandwidth or cfg.intent.kde_bandwidth)
+
+
+def chain_loss(addr_params, banks, data: ChainData, truth, mask, key, cfg: Config):
+    """w_nll nll + w_int int + w_best best (`chain_terms`, weights `train.chain_weights`),
+    averaged over the real rows; aux: the three terms' averages."""
+    w = cfg.train.chain_weights
+    logits, points = chain_logits(addr_params, banks, data, cfg)
+    terms = chain_terms(logits, points, truth, key, cfg, best_of_k=w[2] != 0)
+    total = sum(wi * t for wi, t in zip(w, terms))
+    return masked_mean(total, mask), tuple(masked_mean(t, mask) for t in terms)
+
+
+def chain_step(state, banks, batch: Batch, data: ChainData, key, *, cfg: Config):
+    """One update of the addressers through the chain (`chain_loss`); the networks that made
+    `data` are frozen."""
+    _, fut, _ = prepare(batch, cfg, None)
+    (loss, terms), g = jax.value_and_grad(chain_loss, has_aux=True)(
+        state.params, banks, data, fut[:, -1], jnp.asarray(batch.mask), key, cfg)
+    return state.apply_gradients(grads=g), loss, terms
+
+
 # ----------------------------------------------------------------------------- stage 4: gan
 def gan_step(g_state, d_state, ae_params, batch: Batch, key, frozen: Frozen | None = None, *,
              cfg: Config):
@@ -170,8 +295,7 @@ def gan_step(g_state, d_state, ae_params, batch: Batch, key, frozen: Frozen | No
     f_past = (model.encode({"ae": ae_params}, inputs, cfg)[0] if frozen is None
               else frozen.query[0])
     f_past = jax.lax.stop_gradient(f_past)
-    goal = fut[:, -1] + cfg.train.dest_noise * jax.random.normal(k_noise, fut[:, -1].shape)
-    z = jax.random.normal(k_z, (fut.shape[0], cfg.model.noise_dim))
+    goal, z = _goal_and_noise(fut, k_noise, k_z, cfg)
     mods = model.modules(cfg)
 
     def fake(gp):
@@ -180,24 +304,84 @@ def gan_step(g_state, d_state, ae_params, batch: Batch, key, frozen: Frozen | No
     # The generator runs forward once: its output serves the discriminator update and, with
     # the saved vjp, the generator's own gradient (the same values as a second forward).
     y, g_vjp = jax.vjp(fake, g_state.params)
-
-    def d_loss(dp):                                  # real and fake rows share the past's pass
-        logits = mods.disc.apply(dp, inputs.past, jnp.stack([fut, jax.lax.stop_gradient(y)]),
-                                 method=Discriminator.score_continuations)
-        return masked_mean(jax.nn.softplus(-logits[0]) + jax.nn.softplus(logits[1]), mask)
-
-    dl, dg = jax.value_and_grad(d_loss)(d_state.params)
+    dl, dg = jax.value_and_grad(d_loss)(d_state.params, inputs.past, fut,
+                                        jax.lax.stop_gradient(y), mask, cfg)
     d_state = d_state.apply_gradients(grads=dg)
-
-    def g_loss(y):
-        traj = 0.5 * ((y - fut) ** 2).sum(-1).mean(-1)                     # eq. 26
-        adv = jax.nn.softplus(-model.discriminate({"disc": d_state.params}, inputs.past, y, cfg))
-        return masked_mean(traj + cfg.train.adv_weight * adv, mask), masked_mean(traj, mask)
-
-    (gl, tl), gy = jax.value_and_grad(g_loss, has_aux=True)(y)
+    (gl, tl), gy = jax.value_and_grad(g_loss, has_aux=True)(y, d_state.params, inputs.past, fut,
+                                                             mask, cfg)
     (gg,) = g_vjp(gy)
     g_state = g_state.apply_gradients(grads=gg)
     return g_state, d_state, {"g_loss": gl, "d_loss": dl, "traj_loss": tl}
+
+
+def _goal_and_noise(fut, k_noise, k_z, cfg: Config):
+    """The generator's condition, the GT endpoint + N(0, dest_noise^2) [B, 2], and z [B, Z]."""
+    goal = fut[:, -1] + cfg.train.dest_noise * jax.random.normal(k_noise, fut[:, -1].shape)
+    return goal, jax.random.normal(k_z, (fut.shape[0], cfg.model.noise_dim))
+
+
+def d_loss(disc_params, past, fut, fake, mask, cfg: Config):
+    """Eq. 25, the discriminator's side: real rows against generated ones (one pass over the
+    past for both). past [B, T_obs, 2], fut and fake [B, T_pred, 2] -> scalar."""
+    logits = model.modules(cfg).disc.apply(disc_params, past, jnp.stack([fut, fake]),
+                                           method=Discriminator.score_continuations)
+    return masked_mean(jax.nn.softplus(-logits[0]) + jax.nn.softplus(logits[1]), mask)
+
+
+def g_loss(y, disc_params, past, fut, mask, cfg: Config):
+    """L_traj (eq. 26) + adv_weight L_adv (eq. 25, the generator's side) of generated
+    futures y [B, T_pred, 2]; aux: L_traj alone."""
+    traj = 0.5 * ((y - fut) ** 2).sum(-1).mean(-1)
+    adv = jax.nn.softplus(-model.discriminate({"disc": disc_params}, past, y, cfg))
+    return masked_mean(traj + cfg.train.adv_weight * adv, mask), masked_mean(traj, mask)
+
+
+# ---------------------------------------------------------------- stage 6: joint fine-tuning
+class Tracks(NamedTuple):
+    """The track of every batch row [B] int (`loop.track_groups`), for leave-one-out
+    retrieval in a step; per row, so `parallel.data_parallel` splits it like the batch."""
+    groups: jax.Array
+    per_row = True
+
+
+def joint_loss(g_params, disc_params, banks, bank_groups, inputs: Inputs, fut, mask, groups,
+               goal, z, key, cfg: Config):
+    """Section IV-B's joint objective over g_params = {"ae", "addr", "gen"}:
+    w_ae (eq. 8's L_int and the past's reconstruction, `ae_loss`) + w_chain (`chain_loss` on
+    leave-one-out candidates decoded by the current autoencoders, so the decoder and the
+    encoders learn through eq. 11-16) + w_gen (`g_loss`: L_traj + L_adv, the generator
+    conditioned on the current f_past), weights `train.joint_weights`.
+    -> (loss, (generated futures [B, T_pred, 2], the three terms))."""
+    w_ae, w_chain, w_gen = cfg.train.joint_weights
+    ae = g_params["ae"]
+    l_ae, feats = _ae_terms(ae, inputs, fut, mask, cfg)     # one encoder pass for all terms
+    l_chain = jnp.zeros(())
+    if w_chain:                          # (w_chain = 0, the paper's objective: no decoding)
+        data = _chain_data(ae, banks, bank_groups, inputs, feats, groups, cfg)
+        l_chain, _ = chain_loss(g_params["addr"], banks, data, fut[:, -1], mask, key, cfg)
+    y = model.modules(cfg).gen.apply(g_params["gen"], feats[0], goal, z)
+    l_gen, _ = g_loss(y, disc_params, inputs.past, fut, mask, cfg)
+    total = w_ae * l_ae + w_chain * l_chain + w_gen * l_gen
+    return total, (y, {"ae_loss": l_ae, "chain_loss": l_chain, "gen_loss": l_gen})
+
+
+def joint_step(g_state, d_state, banks, bank_groups, batch: Batch, tracks: Tracks, key, *,
+               cfg: Config):
+    """One joint update: the autoencoders, addressers and generator (one optax state) on
+    `joint_loss` against the current discriminator, and the discriminator (its own state) on
+    eq. 25 against the same generated futures. banks: the exported banks the chain stage
+    trains on, bank_groups: per scale [M] the track of every bank row."""
+    k_aug, k_noise, k_z, k_chain = jax.random.split(key, 4)
+    inputs, fut, _ = prepare(batch, cfg, k_aug)
+    mask = jnp.asarray(batch.mask)
+    goal, z = _goal_and_noise(fut, k_noise, k_z, cfg)
+    (loss, (y, logs)), g = jax.value_and_grad(joint_loss, has_aux=True)(
+        g_state.params, d_state.params, banks, bank_groups, inputs, fut, mask, tracks.groups,
+        goal, z, k_chain, cfg)
+    dl, dg = jax.value_and_grad(d_loss)(d_state.params, inputs.past, fut,
+                                        jax.lax.stop_gradient(y), mask, cfg)
+    return (g_state.apply_gradients(grads=g), d_state.apply_gradients(grads=dg),
+            dict(logs, loss=loss, d_loss=dl))
 
 
 def predict_eval(params, banks, batch: Batch, key, cfg: Config, k: int):
@@ -208,6 +392,7 @@ def predict_eval(params, banks, batch: Batch, key, cfg: Config, k: int):
             metrics.ade_at_min_fde(pred.traj, gt))
 
 
-__all__ = ["STAGES", "Frozen", "make_state", "ae_step", "ae_eval", "bank_features",
-           "frozen_features", "addr_step",
+__all__ = ["STAGES", "Frozen", "ChainData", "make_state", "ae_step", "ae_eval", "bank_features",
+           "frozen_features", "addr_step", "chain_features", "chain_logits", "chain_terms",
+           "chain_loss", "chain_step", "Tracks", "joint_loss", "joint_step", "d_loss", "g_loss",
            "intention_eval", "gan_step", "predict_eval"]

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# The chain stage on one dataset from its shipped model: each variant (addresser kind, the
+# three loss weights) fine-tunes the addressers through the intent chain with the other
+# networks frozen (the joint_* variants: every module, the joint stage), selected per epoch on
+# validation, then evaluated on validation at K = 20, 8, 2
+# beside the shipped model and the shipped model with uniform weights (the inclination off).
+# Raw output: results/chain/<dataset>_<variant>_{val.json,val.txt,train.log}; runs in runs/chain/
+# (resumable: re-run the same command).
+#   bash experiments/train_chain.sh [DATA_ROOT] [DATASET] [variants...]
+set -euo pipefail
+ROOT=${1:-${DPIU_DATA:-../shared/data}}
+D=${2:-zara1}
+shift 2 || true
+VARIANTS=${*:-"nll mix best att_mix"}
+source "$(dirname "$0")/../scripts/_common.sh"
+EPOCHS=${EPOCHS:-6}
+JOINT_EPOCHS=${JOINT_EPOCHS:-2}
+mkdir -p results/chain runs/chain
+settings() {
+  case $1 in
+    nll)      echo "model.addresser='scaled' train.chain_weights=(1.0,0.0,0.0)" ;;
+    mix)      echo "model.addresser='scaled' train.chain_weights=(1.0,1.0,1.0)" ;;
+    best)     echo "model.addresser='scaled' train.chain_weights=(0.0,0.0,1.0)" ;;
+    nll_best) echo "model.addresser='scaled' train.chain_weights=(1.0,0.0,1.0)" ;;
+    att_mix)  echo "model.addresser='attention' train.chain_weights=(1.0,1.0,1.0)" ;;
+    att_nll)  echo "model.addresser='attention' train.chain_weights=(1.0,0.0,0.0)" ;;
+    cand_nll) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0)" ;;
+    cand_mix) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,1.0,1.0)" ;;
+    nll_slow) echo "model.addresser='scaled' train.chain_weights=(1.0,0.0,0.0) train.chain_lr=0.0001" ;;
+    best_slow) echo "model.addresser='scaled' train.chain_weights=(0.0,0.0,1.0) train.chain_lr=0.0001" ;;
+    # the joint stage alone (every module, the shipped addresser kind): the paper's (L_int,
+    # L_traj, L_adv at 1e-6), and with the chain loss at 1e-6 and 1e-5
+    joint_paper) echo "train.chain_epochs=0 train.joint_epochs=$JOINT_EPOCHS train.joint_weights=(1.0,0.0,1.0)" ;;
+    joint_mix)  echo "train.chain_epochs=0 train.joint_epochs=$JOINT_EPOCHS train.chain_weights=(1.0,1.0,1.0)" ;;
+    joint_mix_fast) echo "train.chain_epochs=0 train.joint_epochs=$JOINT_EPOCHS train.chain_weights=(1.0,1.0,1.0) train.joint_lr=1e-05" ;;
+    joint_best_fast) echo "train.chain_epochs=0 train.joint_epochs=$JOINT_EPOCHS train.chain_weights=(0.0,0.0,1.0) train.joint_lr=1e-05" ;;
+    # the paper's objective, six epochs, each kept on the whole validation split (train.val_max=0)
+    joint_paper_whole) echo "train.chain_epochs=0 train.joint_epochs=6 train.joint_weights=(1.0,0.0,1.0) train.val_max=0" ;;
+    *) echo "unknown variant $1" >&2; exit 2 ;;
+  esac
+}
+[ -f "results/chain/${D}_shipped_val.json" ] || \
+  evaluate_to "$D" "checkpoints/$D" "results/chain/${D}_shipped_val" --split val --k 20 8 2
+[ -f "results/chain/${D}_shipped-uniform_val.json" ] || \
+  evaluate_to "$D" "checkpoints/$D" "results/chain/${D}_shipped-uniform_val" --split val --k 20 8 2 \
+      --set intent.use_inclination=False
+for v in $VARIANTS; do
+  wd=runs/chain/${D}_$v
+  sets=(--set train.chain_epochs=$EPOCHS --set train.eval_every=1 --set train.patience=3)
+  for s in $(settings "$v"); do sets+=(--set "$s"); done
+  [ -d "$wd/model" ] || "$PY" train.py --dataset "$D" --data-root "$ROOT" --workdir "$wd" \
+      --init-from "$D" --no-progress "${sets[@]}" 2>&1 | tee "results/chain/${D}_${v}_train.log"
+  evaluate_to "$D" "$wd" "results/chain/${D}_${v}_val" --split val --k 20 8 2
+done
