@@ -36,12 +36,14 @@ def get_config():
         model=ModelConfig(nbr_fraction=0.25, pair_fraction=0.125),
         memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=16384,
                             export_augment=("mirror",), export_capacity=32768),
-        # eq. 15-16: 2 k-means++ restarts of 6 Lloyd iterations (validation minFDE_20 within
-        # 0.6 % of 8 restarts of 10 over five evaluation keys, the chain 2.4x faster;
-        # results/selection/sdd_restarts*.jsonl, docs/performance.md)
-        intent=IntentConfig(num_retrieved=(120, 180, 240), prefilter=(200, 225, 300),
+        # L^r = 60/90/120 of a prefilter of 100/120/150 (half the paper's 120/180/240, so half
+        # the decoded coarse intentions) and eq. 15-16 as 4 k-means++ restarts of 6 Lloyd
+        # iterations: validation minFDE_20 -0.5 % against 120/180/240 with 2 restarts of 6 and
+        # +0.1 % against 8 restarts of 10, over five evaluation keys
+        # (results/selection/sdd_fewer*.jsonl, sdd_restarts*.jsonl; docs/performance.md)
+        intent=IntentConfig(num_retrieved=(60, 90, 120), prefilter=(100, 120, 150),
                             kde_bandwidth=0.75, literal_bandwidth=0.05,
-                            selection_restarts=2, kmeans_iters=6),
+                            selection_restarts=4, kmeans_iters=6),
         train=TrainConfig(seed=0, batch_size=256, addr_batch_size=1024, lr_schedule="cosine",
                           addr_label_thresh=4.0, dest_noise=0.25, ckpt_every_steps=200,
                           **LONG_SCHEDULE),
