@@ -628,21 +628,84 @@ def restarts_table():
             + [Path("results/selection/sdd_prefilter.jsonl")] for r in _jsonl(f) if "eval_seed" in r]
     if not runs:
         return "(not generated yet: run experiments/selection_study.py --eval-seeds)"
+    return _keys_table(runs, "eq. 15-16 (SDD validation, K = 20)", lambda ov: (
+        f"{ov.get('intent.selection_restarts', 8)} restarts x "
+        f"{ov.get('intent.kmeans_iters', 10)} iterations"
+        + (f", prefilter {tuple(ov['intent.prefilter'])}" if "intent.prefilter" in ov else "")))
+
+
+def fewer_table():
+    """SDD validation with fewer decoded coarse intentions (A6's keep_frac, L^r, the prefilter,
+    and with them the restarts): mean ± std over the evaluation keys of
+    results/selection/sdd_fewer*.jsonl, the change against the shipped settings on the same keys."""
+    runs = {(json.dumps(r["overrides"], sort_keys=True), r["eval_seed"]): r
+            for f in sorted(Path("results/selection").glob("sdd_fewer*.jsonl"))
+            for r in _jsonl(f) if "eval_seed" in r}       # the shipped rows recur in each file
+    runs = list(runs.values())
+    if not runs:
+        return "(not generated yet: run experiments/selection_study.py --eval-seeds)"
+
+    def name(ov):
+        if not ov:
+            return "L 120/180/240, prefilter 200/225/300, keep 0.8, 2 restarts x 6 (before)"
+        parts = []
+        if "intent.num_retrieved" in ov:
+            parts.append("L " + "/".join(map(str, ov["intent.num_retrieved"])) + ", prefilter "
+                         + "/".join(map(str, ov["intent.prefilter"])))
+        if "intent.keep_frac" in ov:
+            parts.append(f"keep {ov['intent.keep_frac']}")
+        if "intent.selection_restarts" in ov:
+            parts.append(f"{ov['intent.selection_restarts']} restarts x "
+                         f"{ov.get('intent.kmeans_iters', 6)}")
+        return ", ".join(parts)
+    return _keys_table(runs, "decoded coarse intentions (SDD validation, K = 20)", name,
+                       decoded=True)
+
+
+def parts_table():
+    """The chain's parts on validation with the shipped weights (a spatial merge radius for
+    eq. 12, dropout by inclination), results/selection/<d>_parts.jsonl: mean over the
+    evaluation keys, the change against the shipped settings on the same keys."""
+    files = sorted(Path("results/selection").glob("*_parts.jsonl"))
+    if not files:
+        return "(not generated yet: run experiments/selection_study.py --variants 0 26 27 28 29 30)"
+
+    def name(ov):
+        if not ov:
+            return "shipped"
+        return ", ".join(f"{k.split('.')[1]} {v}" for k, v in ov.items())
+    out = []
+    for f in files:
+        runs = [r for r in _jsonl(f) if "eval_seed" in r]
+        d = runs[0]["dataset"]
+        table = _keys_table(runs, "dataset, setting (validation, K = 20)",
+                            lambda ov, d=d: f"{d}, {name(ov)}")
+        out.append(table if not out else "\n".join(table.splitlines()[2:]))
+    return "\n".join(out)
+
+
+def _keys_table(runs, title, name, decoded=False):
+    """Rows of one experiment over several evaluation keys: mean ± std of minADE_20 / minFDE_20
+    per override set, the change of the mean minFDE_20 against the no-override runs on the same
+    keys; `decoded` adds the coarse intentions decoded per agent (SDD's L^r x keep_frac)."""
     groups = {}
     for r in runs:
         groups.setdefault(json.dumps(r["overrides"], sort_keys=True), []).append(r)
     base = {r["eval_seed"]: r["minFDE_20"] for r in groups.get("{}", [])}
-    rows = ["| eq. 15-16 (SDD validation, K = 20) | keys | minADE_20 | minFDE_20 | change |",
-            "|---|---:|---:|---:|---:|"]
+    extra = " decoded per agent |" if decoded else ""
+    rows = [f"| {title} |{extra} keys | minADE_20 | minFDE_20 | change |",
+            "|---|" + ("---:|" if decoded else "") + "---:|---:|---:|---:|"]
     for key, rs in groups.items():
         ov = json.loads(key)
-        name = (f"{ov.get('intent.selection_restarts', 8)} restarts x "
-                f"{ov.get('intent.kmeans_iters', 10)} iterations"
-                + (f", prefilter {tuple(ov['intent.prefilter'])}" if "intent.prefilter" in ov else ""))
+        cells = ""
+        if decoded:
+            keep = ov.get("intent.keep_frac", 0.8)
+            n = sum(int(keep * x) for x in ov.get("intent.num_retrieved", (120, 180, 240)))
+            cells = f" {n} |"
         a = [r["minADE_20"] for r in rs]
         f = [r["minFDE_20"] for r in rs]
         sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
-        rows.append(f"| {name} | {len(rs)} | {statistics.mean(a):.3f} ± {sd(a):.3f} | "
+        rows.append(f"| {name(ov)} |{cells} {len(rs)} | {statistics.mean(a):.3f} ± {sd(a):.3f} | "
                     f"{statistics.mean(f):.3f} ± {sd(f):.3f} | "
                     f"{100 * (statistics.mean(f) / statistics.mean(base[r['eval_seed']] for r in rs) - 1):+.2f} % |")
     return "\n".join(rows)
@@ -672,6 +735,59 @@ def soft_argmax_first_table():
     return "\n".join(rows)
 
 
+def _chain_epoch(log: Path):
+    """The epoch a chain- or joint-stage training log kept (the best validation score; 0 = the
+    start)."""
+    if not log.exists():
+        return None
+    scores = {}
+    for line in log.read_text().splitlines():
+        m = re.match(r"\[(?:chain|joint)\] epoch (\d+)(?:/\d+)?\s.*?"
+                     r"(?:val_intent_minFDE|val_score)=([0-9.]+)", line)
+        if m:
+            scores[int(m.group(1))] = float(m.group(2))
+    return min(scores, key=lambda e: (scores[e], e)) if scores else None
+
+
+def chain_table():
+    """The chain stage on validation (experiments/train_chain.sh): per dataset the shipped model
+    and each fine-tuned variant (with the epoch its training log kept,
+    results/chain/<d>_<variant>_train.log), results/chain/<d>_<variant>_val.json: minADE / minFDE at
+    K = 20, 8, 2, the endpoint NLL under the inclination and under uniform weights (each
+    file's own fitted width) and the oracle gap (the nearest of all candidates against the
+    nearest of the 20)."""
+    files = sorted(Path("results/chain").glob("*_val.json")) if Path("results/chain").exists() else []
+    if not files:
+        return "(not generated yet: run experiments/train_chain.sh)"
+    rows = ["| dataset, model (validation) | K = 20 ADE / FDE | FDE change | K = 8 FDE | K = 2 FDE "
+            "| K = 1 FDE | NLL p / uniform (nats) | p's gain | nearest candidate / of 20 |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    runs = {}
+    for f in files:
+        d, variant = f.name[:-len("_val.json")].split("_", 1)
+        runs.setdefault(d, {})[variant] = json.loads(f.read_text())
+    for d, vs in sorted(runs.items()):
+        base = vs.get("shipped")
+        for v in ["shipped"] + sorted(x for x in vs if x != "shipped"):
+            if v not in vs:
+                continue
+            r = vs[v]
+            ch = (f"{100 * (r['minFDE_20'] / base['minFDE_20'] - 1):+.1f} %"
+                  if base and v != "shipped" and "minFDE_20" in r else "")
+            nll = (f"{r['nll_inclination']:.3f} / {r['nll_uniform']:.3f} | "
+                   f"{r['nll_uniform'] - r['nll_inclination']:+.3f}" if "nll_inclination" in r else " | ")
+            oracle = (f"{r['oracle_candidates']:.3f} / {r['oracle_intentions_20']:.3f}"
+                      if "oracle_candidates" in r else "")
+            kept = _chain_epoch(Path(f"results/chain/{d}_{v.split('-')[0]}_train.log"))
+            label = f"{d}, {v}" + (f" (epoch {kept})" if kept is not None else "")
+            k1 = f"{r['minFDE_1']:.3f}" if "minFDE_1" in r else ""
+            k20 = (f"{r['minADE_20']:.3f} / {r['minFDE_20']:.3f}" if "minFDE_20" in r else "")
+            ch = ch if "minFDE_20" in r else ""
+            few = " | ".join(f"{r['minFDE_%d' % k]:.3f}" if f"minFDE_{k}" in r else "" for k in (8, 2))
+            rows.append(f"| {label} | {k20} | {ch} | {few} | {k1} | {nll} | {oracle} |")
+    return "\n".join(rows)
+
+
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
@@ -680,7 +796,9 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablat
           "profile": profile_table, "py312": py312_table, "zoo": zoo_table, "calibration": calibration_table,
           "compact": compact_table,
           "compact_fidelity": compact_fidelity_table, "choice": choice_table,
-          "restarts": restarts_table, "soft_argmax_first": soft_argmax_first_table}
+          "restarts": restarts_table, "fewer": fewer_table, "parts": parts_table,
+          "soft_argmax_first": soft_argmax_first_table,
+          "chain": chain_table}
 
 
 def doc_files():
