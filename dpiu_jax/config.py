@@ -162,6 +162,9 @@ class IntentConfig:
       selection: how eq. 15-16 picks the K_e - 1 centres (`selection.METHODS`): 'kmeans' (the
         paper), 'kmedians' or 'facility' (aimed at the expected nearest distance, minFDE).
       selection_restarts: seeds tried by the random selections, the lowest objective kept.
+      selection_power: eq. 15-16 place the centres by the weights p^a (1: p, the paper;
+        0: uniform over p's support, so p acts only through the dropout and the masses);
+        the masses of eq. 16 stay the sums of p over each centre's nearest candidates.
       temperature: the inclination softmax of eq. 13 runs on scores / temperature.
       soft_argmax_first_k: when K_p <= this, the soft-argmax point of eq. 14 (the best single
         L2 guess) takes the first of the K_p places and the most probable others follow, so it
@@ -193,6 +196,7 @@ class IntentConfig:
     dropout_threshold: float = 0.0
     selection: str = "kmeans"
     selection_restarts: int = 1
+    selection_power: float = 1.0
     temperature: float = 1.0
     soft_argmax_first_k: int = 0
 

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 from dpiu_jax.config import IntentConfig
 from dpiu_jax.kde import gaussian_kde, log_gaussian_kde, masked_softmax, soft_argmax
-from dpiu_jax.kmeans import kmeans, kmeans_init
+from dpiu_jax.kmeans import cluster_sums, kmeans, kmeans_init, nearest
 from dpiu_jax.memory import filter_redundant, retrieve
 from dpiu_jax.selection import select_centers
 
@@ -194,11 +194,17 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
     p_max = jnp.sum(w * p)
 
     # Eq. 15-16: p-weighted k-means to K_e - 1 clusters, masses = summed inclinations.
+    # selection_power a != 1 places the centres by p^a instead (a = 0: uniform over p's
+    # support), and the masses stay the sums of p over each centre's nearest items.
+    a = cfg.selection_power
+    w_sel = p if a == 1.0 else jnp.where(p > 0, jnp.where(p > 0, p, 1.0) ** a, 0.0)
     if cfg.selection == "kmeans" and cfg.selection_restarts == 1:
-        centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters)
+        centers, _, mass = kmeans(y_all, w_sel, keys[0], k_e - 1, cfg.kmeans_iters)
     else:
-        centers, mass = select_centers(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters,
+        centers, mass = select_centers(y_all, w_sel, keys[0], k_e - 1, cfg.kmeans_iters,
                                        cfg.selection, cfg.selection_restarts)
+    if a != 1.0:
+        mass = cluster_sums(nearest(y_all, centers)[0], p[:, None], k_e - 1)[:, 0]
     y_int = jnp.concatenate([y_max[None], centers], axis=0)                # [K_e, 2]
     log_p_int = _safe_log(jnp.concatenate([p_max[None], mass]))
 

@@ -252,3 +252,40 @@ def test_soft_argmax_first_keeps_the_best_single_guess():
     for b in range(3):
         assert as_set(ya[b]) == as_set(yb[b])
         np.testing.assert_allclose(sorted(np.asarray(pa)[b]), sorted(np.asarray(pb)[b]), rtol=1e-6)
+
+
+def test_selection_power_zero_places_the_centres_without_the_scores():
+    """`selection_power` = 0: eq. 15-16 place the centres by uniform weights over p's support,
+    so two score vectors give the same centres (with p itself, a = 1, they move), while each
+    centre's probability is still its mass under p: p summed over the candidates nearest to it
+    (NumPy), as in the no-prior test."""
+    c, _ = random_inputs(6)
+    rng = np.random.default_rng(7)
+    two = [tuple(-np.sort(-rng.uniform(-4, 4, x.shape[:2]), axis=1).astype(np.float32) for x in c)
+           for _ in range(2)]
+    base = dataclasses.replace(CFG, **SWITCHES[0], selection="facility")
+    key = jax.random.PRNGKey(0)
+
+    def centres_and_check(s, cfg):
+        y, p = (np.asarray(x) for x in predict_intentions(c, s, key, cfg, cfg.num_intentions))
+        out = []
+        for b in range(3):
+            pts, sc = c[0][b], s[0][b]
+            pi = np.exp(sc - sc.max())
+            pi /= pi.sum()
+            total = 1.0 + float((pi * pi).sum())
+            j = np.argmin(np.linalg.norm(y[b] - pi @ pts, axis=1))      # the soft-argmax point
+            np.testing.assert_allclose(y[b, j], pi @ pts, atol=1e-3)
+            cen = np.delete(y[b], j, axis=0)
+            near = np.argmin(np.linalg.norm(pts[:, None] - cen[None], axis=-1), axis=1)
+            mass = np.array([pi[near == k].sum() for k in range(len(cen))])
+            np.testing.assert_allclose(np.delete(p[b], j), mass / total, rtol=1e-4, atol=1e-7)
+            out.append(np.array(sorted(map(tuple, cen))))
+        return out
+
+    flat = dataclasses.replace(base, selection_power=0.0)
+    a, b = (centres_and_check(s, flat) for s in two)
+    for x, y in zip(a, b):
+        np.testing.assert_allclose(x, y, atol=1e-4)
+    a, b = (centres_and_check(s, base) for s in two)
+    assert max(np.abs(x - y).max() for x, y in zip(a, b)) > 1.0
