@@ -227,9 +227,10 @@ class TrainConfig:
       chain_epochs: epochs of the "chain" stage (0: not run): the addressers trained through
         the intent chain (`train.stages.chain_loss`) with the other networks frozen.
       chain_lr: its Adam learning rate.
-      chain_weights: (w_nll, w_int, w_best), the weights of its three terms: the endpoint
-        likelihood under the inclination, the soft-argmax intention's distance and the best
-        of the K_e intentions' distance (`train.stages.chain_terms`).
+      chain_weights: (w_nll, w_int, w_best[, w_cover]), the weights of its terms: the
+        endpoint likelihood under the inclination, the soft-argmax intention's distance, the
+        best of the K_e intentions' distance and the expected nearest of K_e draws from the
+        inclination (`train.stages.chain_terms`; a missing w_cover is 0).
       chain_bandwidth: the kernel width h of its likelihood, which also scales its two
         distances (data units; 0: `intent.kde_bandwidth`).
       joint_epochs: epochs of the "joint" stage (0: not run), Section IV-B's fine-tuning of

@@ -70,6 +70,27 @@ def endpoint_nll(points: jax.Array, weights: jax.Array, truth: jax.Array,
     return -jax.vmap(one)(points, weights, truth)
 
 
+def expected_min_distance(points: jax.Array, weights: jax.Array, truth: jax.Array,
+                          k: int) -> jax.Array:
+    """Coverage of the candidates' weights: the expected distance from the truth to the
+    nearest of k candidates drawn independently with probabilities `weights`. With the
+    candidates sorted by their distance d_(1) <= d_(2) <= ... and F_j the weight of the j
+    nearest, the nearest draw is the j-th with probability (1 - F_{j-1})^k - (1 - F_j)^k.
+    Differentiable in the weights and the distances; unlike the likelihood, a weight piled
+    on a few candidates is paid for by the agents whose truth lies elsewhere.
+
+    points [B, N, 2], weights [B, N] (>= 0, summing to 1 per agent; 0 = padding),
+    truth [B, 2], k static -> [B], in the points' units."""
+    d = jnp.sqrt(jnp.sum((points - truth[:, None]) ** 2, -1) + 1e-12)      # [B, N]
+    d = jnp.where(weights > 0, d, jnp.max(d, -1, keepdims=True))  # padding sorts last, no nan
+    order = jnp.argsort(jax.lax.stop_gradient(d), axis=-1)
+    ds = jnp.take_along_axis(d, order, -1)
+    ws = jnp.take_along_axis(weights, order, -1)
+    left = jnp.clip(1.0 - jnp.cumsum(ws, -1), 0.0, 1.0)                  # 1 - F_j
+    left_before = jnp.concatenate([jnp.ones_like(left[:, :1]), left[:, :-1]], -1)
+    return jnp.sum(ds * (left_before ** k - left ** k), -1)
+
+
 @jax.jit
 def nearest_candidate(points: jax.Array, valid: jax.Array, truth: jax.Array) -> jax.Array:
     """Oracle distance: the truth to its nearest valid candidate. [B, N, 2], [B, N], [B, 2]

@@ -111,7 +111,7 @@ def test_chain_terms_against_numpy_and_a_hand_computed_best_of_k():
     points = np.array([[[0, 0], [1, 0], [0, 2], [9, 9], [3, 3]],
                        [[1, 1], [5, 5], [6, 6], [-1, 0], [2, -2]]], np.float32)
     truth = np.array([[0.5, 1.5], [0.0, 0.0]], np.float32)
-    nll, l_int, best = _terms(logits, points, truth, cfg)
+    nll, l_int, best, cover = _terms(logits, points, truth, cfg)
     for b in range(2):
         ok = np.isfinite(logits[b])
         p = np.exp(logits[b][ok] - logits[b][ok].max())
@@ -124,6 +124,11 @@ def test_chain_terms_against_numpy_and_a_hand_computed_best_of_k():
         # 3 valid candidates, K_e - 1 = 3 clusters: every candidate is a centre
         want = min(np.linalg.norm(y_max - truth[b]), np.linalg.norm(y - truth[b], axis=-1).min()) / h
         np.testing.assert_allclose(best[b], want, rtol=1e-4)
+        # the nearest of K_e = 4 draws: P(nearest >= the j-th closest) = (1 - F_{j-1})^4
+        d = np.sort(np.linalg.norm(y - truth[b], axis=-1))
+        pd = p[np.argsort(np.linalg.norm(y - truth[b], axis=-1))]
+        tail = np.concatenate([[1.0], 1.0 - np.cumsum(pd)]).clip(0, 1) ** 4
+        np.testing.assert_allclose(cover[b], (d * (tail[:-1] - tail[1:])).sum() / h, rtol=1e-4)
     assert np.all(_terms(logits, points, truth, cfg, best=False)[2] == 0)
 
 

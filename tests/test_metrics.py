@@ -102,3 +102,32 @@ def test_nearest_candidate_by_hand():
     valid = np.array([[False, True, True]])
     d = metrics.nearest_candidate(pts, valid, np.zeros((1, 2), np.float32))
     np.testing.assert_allclose(np.asarray(d), [np.sqrt(2)], rtol=1e-6)
+
+
+def test_expected_min_distance_by_hand_and_by_sampling():
+    """Two candidates at distances 1 and 3 with weights a, 1 - a: the nearest of k draws is
+    the first unless all k miss it, E = 1 (1 - (1 - a)^k) + 3 (1 - a)^k; and a random case
+    against the mean of many sampled draws, padding (weight 0) included."""
+    pts = jnp.asarray([[[1.0, 0.0], [0.0, 3.0], [50.0, 50.0]]])
+    truth = jnp.zeros((1, 2))
+    for a in (0.0, 0.3, 1.0):
+        w = jnp.asarray([[a, 1 - a, 0.0]])
+        got = float(metrics.expected_min_distance(pts, w, truth, 4)[0])
+        np.testing.assert_allclose(got, 1 * (1 - (1 - a) ** 4) + 3 * (1 - a) ** 4, rtol=1e-5)
+    rng = np.random.default_rng(0)
+    n, k = 12, 5
+    pts = rng.normal(size=(1, n, 2)).astype(np.float32)
+    w = rng.random(n) ** 3
+    w[[2, 7]] = 0.0
+    w = (w / w.sum()).astype(np.float32)
+    y = rng.normal(size=(1, 2)).astype(np.float32)
+    d = np.linalg.norm(pts[0] - y, axis=-1)
+    draws = rng.choice(n, size=(200_000, k), p=w / w.sum())
+    want = d[draws].min(1).mean()
+    got = float(metrics.expected_min_distance(jnp.asarray(pts), jnp.asarray(w[None]),
+                                              jnp.asarray(y), k)[0])
+    np.testing.assert_allclose(got, want, rtol=5e-3)
+    # a weight moved to the nearest candidate lowers it, and the gradient says so
+    g = jax.grad(lambda ww: metrics.expected_min_distance(jnp.asarray(pts), ww, jnp.asarray(y),
+                                                          k).sum())(jnp.asarray(w[None]))
+    assert np.argmin(np.asarray(g)[0]) == np.argmin(np.where(w > 0, d, np.inf))

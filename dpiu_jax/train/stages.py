@@ -240,22 +240,26 @@ def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True)
     - best: min over the K_e intentions (y_max and the centres of the p-weighted k-means of
       eq. 15-16, fixed Lloyd iterations from a k-means++ start) of |y_k - truth| / h: the
       best-of-K distance that minFDE_K measures (0 unless `best_of_k`).
+    - cover: the expected distance of the nearest of K_e candidates drawn from p to the
+      truth, / h (`metrics.expected_min_distance`): a best-of-K target that, unlike `best`,
+      needs no clustering and pays for weight piled where the truth is not.
 
-    logits [B, N] (-inf = missing), points [B, N, 2], truth [B, 2] -> three [B]."""
+    logits [B, N] (-inf = missing), points [B, N, 2], truth [B, 2] -> four [B]."""
     h = chain_bandwidth(cfg)
     valid = jnp.isfinite(logits)
     p = masked_softmax(jnp.where(valid, logits, 0.0), valid)
     nll = metrics.endpoint_nll(points, p, truth, h)
     y_max = jnp.einsum("bn,bnd->bd", p, points)
     l_int = jnp.linalg.norm(y_max - truth, axis=-1) / h
-    if not best_of_k:
-        return nll, l_int, jnp.zeros_like(nll)
     k_e, iters = cfg.intent.num_intentions, cfg.intent.kmeans_iters
+    cover = metrics.expected_min_distance(points, p, truth, k_e) / h
+    if not best_of_k:
+        return nll, l_int, jnp.zeros_like(nll), cover
     keys = jax.random.split(key, logits.shape[0])
     centers = jax.vmap(lambda y, w, k: kmeans.kmeans(y, w, k, k_e - 1, iters)[0])(points, p, keys)
     ints = jnp.concatenate([y_max[:, None], centers], 1)                       # [B, K_e, 2]
     d = jnp.sqrt(jnp.sum((ints - truth[:, None]) ** 2, -1) + 1e-12)
-    return nll, l_int, jnp.min(d, -1) / h
+    return nll, l_int, jnp.min(d, -1) / h, cover
 
 
 def chain_bandwidth(cfg: Config) -> float:
@@ -264,9 +268,10 @@ def chain_bandwidth(cfg: Config) -> float:
 
 
 def chain_loss(addr_params, banks, data: ChainData, truth, mask, key, cfg: Config):
-    """w_nll nll + w_int int + w_best best (`chain_terms`, weights `train.chain_weights`),
-    averaged over the real rows; aux: the three terms' averages."""
-    w = cfg.train.chain_weights
+    """w_nll nll + w_int int + w_best best + w_cover cover (`chain_terms`, weights
+    `train.chain_weights`, missing trailing weights 0), averaged over the real rows; aux: the
+    four terms' averages."""
+    w = tuple(cfg.train.chain_weights) + (0.0,) * (4 - len(cfg.train.chain_weights))
     logits, points = chain_logits(addr_params, banks, data, cfg)
     terms = chain_terms(logits, points, truth, key, cfg, best_of_k=w[2] != 0)
     total = sum(wi * t for wi, t in zip(w, terms))
