@@ -233,6 +233,10 @@ class TrainConfig:
         inclination (`train.stages.chain_terms`; a missing w_cover is 0).
       chain_bandwidth: the kernel width h of its likelihood, which also scales its two
         distances (data units; 0: `intent.kde_bandwidth`).
+      chain_holdout: the bank rows held out of a training sample's retrieval in the chain and
+        joint stages (`train.loop.holdout_groups`): "track" (the sample's own track and its
+        copies) or "scene_time" (also every row of its scene whose window overlaps its own
+        in time: the agents walking beside it, which the validation split never has).
       joint_epochs: epochs of the "joint" stage (0: not run), Section IV-B's fine-tuning of
         all modules together (`train.stages.joint_loss`), after the chain stage.
       joint_lr: its Adam learning rate (the paper: 1e-6), for both of its optax states.
@@ -267,6 +271,7 @@ class TrainConfig:
     chain_lr: float = 1e-3
     chain_weights: tuple[float, ...] = (1.0, 0.0, 0.0)
     chain_bandwidth: float = 0.0
+    chain_holdout: str = "track"
     joint_epochs: int = 0
     joint_lr: float = 1e-6
     joint_weights: tuple[float, ...] = (1.0, 1.0, 1.0)

@@ -261,9 +261,10 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
       queries: [B, D]; keys: [M, D]; valid: [M] bool; k: static (k <= M not required).
       chunk_size: static chunk length.
       unit_keys: static; True when `keys` are already `unit(keys)` (skips normalising them).
-      groups: optional (query_group [B] int, key_group [M] int): an item whose group equals
-        the query's is never returned (leave-one-out retrieval for training, where a bank
-        row's group is the track it was cut from and a query's its own track).
+      groups: optional (query_groups [B] or [B, G] int, key_groups [M] or [M, G] int): an
+        item that shares a group with the query in any of the G columns is never returned
+        (held-out retrieval for training: a bank row's groups name the track it was cut from
+        and, optionally, its scene's time blocks; a query's the same of its own sample).
 
     Returns:
       scores: [B, k] float32 cosine similarities, best first; indices: [B, k] int32.
@@ -275,12 +276,18 @@ def retrieve(queries: jax.Array, keys: jax.Array, valid: jax.Array, k: int, *,
     n_full, rem = m // cs, m % cs
     neg = jnp.array(-jnp.inf, q.dtype)
 
+    if groups is not None:               # one column per grouping: [B, G], [M, G]
+        qg, kg = (g.reshape(g.shape[0], -1) for g in groups)
+
     def chunk_sim(kc, vc, gc=None):
         sim = q @ (kc if unit_keys else _normalize(kc)).T                    # [B, c]
-        ok = vc[None, :] if gc is None else vc[None, :] & (gc[None, :] != groups[0][:, None])
+        ok = vc[None, :]
+        if gc is not None:
+            ok = ok & ~jnp.any(gc[None, :, :] == qg[:, None, :], axis=-1)
         return jnp.where(ok, sim, neg)
 
-    kg = None if groups is None else groups[1]
+    if groups is None:
+        kg = None
 
     def merge(carry, kc, vc, gc, start):
         best_s, best_i = carry

@@ -28,6 +28,8 @@ settings() {
     cand_mix) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,1.0,1.0)" ;;
     cand_cover) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(0.0,0.0,0.0,1.0)" ;;
     cand_nll_cover) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0,1.0)" ;;
+    cand_nll_st) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0) train.chain_holdout='scene_time'" ;;
+    cand_cover_st) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(0.0,0.0,0.0,1.0) train.chain_holdout='scene_time'" ;;
     nll_slow) echo "model.addresser='scaled' train.chain_weights=(1.0,0.0,0.0) train.chain_lr=0.0001" ;;
     best_slow) echo "model.addresser='scaled' train.chain_weights=(0.0,0.0,1.0) train.chain_lr=0.0001" ;;
     # the joint stage alone (every module, the shipped addresser kind): the paper's (L_int,

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The inclination's calibration for every shipped model (evaluate.py reports it by default):
 # validation -> results/calibration/<d>_val.{json,txt}, test -> results/models/<d>.{json,txt}
-# (the README's evaluate command; the kernel width is fitted on validation in both).
+# (the README's evaluate command; the kernel width is fitted on validation in both), and the
+# validation split with the inclination off (uniform weights over the same candidates)
+# -> results/calibration/<d>_val_uniform.{json,txt}.
 #   bash scripts/calibration.sh [DATA_ROOT] [datasets...]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
@@ -12,4 +14,6 @@ mkdir -p results/calibration results/models
 for d in $SETS; do
   evaluate_to "$d" "checkpoints/$d" "results/calibration/${d}_val" --split val
   evaluate_to "$d" "checkpoints/$d" "results/models/$d"
+  evaluate_to "$d" "checkpoints/$d" "results/calibration/${d}_val_uniform" --split val \
+      --no-calibration --set intent.use_inclination=False
 done

@@ -535,21 +535,27 @@ def calibration_table():
     """Does the inclination say where the truth lies? Per dataset, the validation and test
     splits (results/calibration/<d>_val.json, results/models/<d>.json, both written by
     evaluate.py): the true endpoint's NLL under the candidates weighted by p and uniformly
-    (one kernel width, fitted on validation), and the two oracles."""
+    (one kernel width, fitted on validation), and the two oracles; on validation also
+    minFDE_20 with the inclination off (results/calibration/<d>_val_uniform.json)."""
     val, test = load("calibration/*_val.json"), load("models/*.json")
+    uniform = load("calibration/*_val_uniform.json")
     if not any("nll_inclination" in r for r in test.values()):
         return "(not generated yet: bash scripts/calibration.sh)"
     rows = ["| dataset | split | candidates | NLL, inclination p (nats) | NLL, uniform (nats) | p − uniform | "
-            "kernel width | truth to nearest candidate | truth to nearest of the 20 intentions |",
-            "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+            "kernel width | truth to nearest candidate | truth to nearest of the 20 intentions "
+            "| the same, uniform weights |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for d in DATASETS:
         for split, r in (("val", val.get(d)), ("test", test.get(d))):
             if r is None or "nll_inclination" not in r:
                 continue
+            u = uniform.get(d) if split == "val" else None
+            off = (f"{u['minFDE_20']:.3f} ({100 * (u['minFDE_20'] / r['minFDE_20'] - 1):+.1f} %)"
+                   if u else "")
             rows.append(f"| {d} | {split} | {r['candidates']:.0f} | {r['nll_inclination']:.4f} | "
                         f"{r['nll_uniform']:.4f} | {r['nll_inclination'] - r['nll_uniform']:+.4f} | "
                         f"{r['nll_bandwidth']:.3g} {r['units']} | {r['oracle_candidates']:.3f} | "
-                        f"{r['oracle_intentions_20']:.3f} |")
+                        f"{r['oracle_intentions_20']:.3f} | {off} |")
     return "\n".join(rows)
 
 

@@ -39,6 +39,16 @@ def test_leave_one_out_retrieval_matches_numpy():
         np.testing.assert_array_equal(i[r], want)
         np.testing.assert_allclose(s[r], sim[r, want], rtol=1e-5, atol=1e-6)
         assert not np.any(kg[i[r]] == qg[r])
+    # two columns (a track and a time block): a row sharing either is held out
+    kg2 = np.stack([kg, rng.integers(0, 3, m)], 1).astype(np.int32)
+    qg2 = np.stack([qg, rng.integers(0, 3, b)], 1).astype(np.int32)
+    _, i2 = memory.retrieve(jnp.asarray(q), jnp.asarray(keys), jnp.asarray(valid), k,
+                            chunk_size=16, groups=(jnp.asarray(qg2), jnp.asarray(kg2)))
+    for r in range(b):
+        ok = valid & np.all(kg2 != qg2[r], axis=1)
+        want = np.argsort(-np.where(ok, sim[r], -np.inf), kind="stable")[:k]
+        want = np.where(ok[want], want, -1)
+        np.testing.assert_array_equal(np.asarray(i2)[r], want)
     # without groups: the plain retrieval, unchanged
     s0, i0 = memory.retrieve(jnp.asarray(q), jnp.asarray(keys), jnp.asarray(valid), k, chunk_size=16)
     want0 = np.argsort(-np.where(valid, sim, -np.inf), axis=1, kind="stable")[:, :k]
@@ -156,6 +166,32 @@ def test_track_groups_join_copies_and_separate_agents():
     np.testing.assert_array_equal(g[:n], g[3 * n:])           # mirrored reversed copies too
     pairs = {(int(a), float(b)) for a, b in zip(s.scene, s.agent_id)}
     assert len(np.unique(g)) == len(pairs)
+
+
+def test_scene_time_holdout_separates_exactly_the_overlapping_windows():
+    """Brute force over every pair of samples in three scenes with windows starting on a
+    10-frame grid (W = 4 steps = 40 frames): two samples share a group iff they share a
+    track, or a scene and starts closer than W (always) or than 2 W (sometimes); farther
+    apart or in other scenes, never."""
+    rng = np.random.default_rng(0)
+    s = load_split("synthetic", "train", None, tiny_config().data)
+    n = len(s)
+    s = s._replace(scene=rng.integers(0, 3, n).astype(np.int32),
+                   agent_id=rng.integers(0, 6, n).astype(np.float64),
+                   start_frame=10.0 * rng.integers(0, 30, n))
+    g = loop.holdout_groups(s, 4, "scene_time")
+    assert g.shape == (n, 3)
+    np.testing.assert_array_equal(g[:, 0], loop.track_groups(s))
+    np.testing.assert_array_equal(loop.holdout_groups(s, 4, "track"), g[:, :1])
+    shared = np.any(g[:, None, :] == g[None, :, :], axis=-1)
+    same_scene = s.scene[:, None] == s.scene[None, :]
+    same_track = same_scene & (s.agent_id[:, None] == s.agent_id[None, :])
+    dt = np.abs(s.start_frame[:, None] - s.start_frame[None, :])
+    assert np.all(shared[same_track | (same_scene & (dt < 40))])
+    assert not np.any(shared[~same_track & ~(same_scene & (dt < 80))])
+    assert np.any(shared[~same_track & same_scene & (dt >= 40)])  # the blocks are 2 W long
+    with pytest.raises(ValueError, match="chain_holdout"):
+        loop.holdout_groups(s, 4, "scene")
 
 
 @pytest.mark.slow

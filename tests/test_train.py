@@ -394,8 +394,10 @@ def test_cli_full_disk_ends_with_one_line_and_no_traceback(tmp_path):
 def test_init_from_a_trained_model_runs_only_the_chain_stage(trained, tmp_path):
     """`--init-from`: the networks come from the model, the training banks are rebuilt from its
     autoencoders (the same banks), only the chain stage trains, and an addresser whose memory
-    side changes shape (cosine/scaled -> attention) starts fresh there and nowhere else."""
-    cfg = config_lib.replace(tiny_config(), **{"model.addresser": "attention"})
+    side changes shape (cosine/scaled -> attention) starts fresh there and nowhere else (with
+    the scene-and-time hold-out of the chain's retrieval)."""
+    cfg = config_lib.replace(tiny_config(), **{"model.addresser": "attention",
+                                               "train.chain_holdout": "scene_time"})
     meta = loop.train_and_evaluate(cfg, tmp_path, init_from=str(trained), progress=False,
                                    log=lambda *_: None)
     assert set(meta["seconds"]) == {"chain", "joint"} and meta["init_from"] == str(trained)

@@ -134,6 +134,32 @@ def track_groups(samples) -> np.ndarray:
     return np.unique(pairs, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int32)
 
 
+HOLDOUTS = ("track", "scene_time")
+
+
+def holdout_groups(samples, t_window: int, mode: str = "track") -> np.ndarray:
+    """Per sample, the groups that held-out retrieval (`memory.retrieve(groups=...)`) keeps
+    apart: [S, G] int32. "track": `track_groups` (G = 1). "scene_time": also two time-block ids
+    per scene (G = 3), blocks 2 W long offset by W (W = `t_window` steps of the scene's frame
+    step, the smallest gap between its distinct window starts), so that two samples of one
+    scene whose windows overlap in time (|start difference| < W) share a block."""
+    if mode not in HOLDOUTS:
+        raise ValueError(f"train.chain_holdout must be one of {HOLDOUTS}, not {mode!r}")
+    cols = [track_groups(samples)]
+    if mode == "scene_time":
+        scene = np.asarray(samples.scene, np.int64)
+        start = np.asarray(samples.start_frame, np.float64)
+        width = np.ones(len(start))
+        for sc in np.unique(scene):
+            gaps = np.diff(np.unique(start[scene == sc]))
+            width[scene == sc] = t_window * (gaps.min() if gaps.size else 1.0)
+        for offset in (0.0, 1.0):
+            block = np.floor(start / (2 * width) + offset / 2)
+            pairs = np.stack([scene.astype(np.float64), block], 1)
+            cols.append(np.unique(pairs, axis=0, return_inverse=True)[1].reshape(-1))
+    return np.stack(cols, 1).astype(np.int32)
+
+
 class Trainer:
     def __init__(self, cfg: Config, workdir: str | Path, data_root=None, log: Callable = print,
                  progress: bool = True, mesh=None, tensorboard: bool = False,
@@ -225,6 +251,7 @@ class Trainer:
         self.pred_eval = jax.jit(functools.partial(stages.predict_eval, cfg=cfg, k=cfg.intent.num_intentions))
         self.chain_features = jax.jit(functools.partial(stages.chain_features, cfg=cfg))
         self.chain_step = jax.jit(functools.partial(stages.chain_step, cfg=cfg))
+        self.chain_nearest = jax.jit(functools.partial(stages.chain_nearest, cfg=cfg))
         self.joint_step = jax.jit(functools.partial(stages.joint_step, cfg=cfg))
         if self.mesh is not None:
             self.run = parallel.replicate(self.run, self.mesh)
@@ -464,13 +491,15 @@ class Trainer:
         (`track_groups`; copies keep theirs), for leave-one-out retrieval. Sets
         `_chain_banks` and `_tracks` = (the training samples' tracks [N], per scale the bank
         rows' [M]); returns export_banks' messages."""
-        tracks = track_groups(bank_samples(self.train, self.cfg.memory.export_augment))
+        cfg = self.cfg
+        tracks = holdout_groups(bank_samples(self.train, cfg.memory.export_augment),
+                                cfg.data.t_obs + cfg.data.t_pred, cfg.train.chain_holdout)
         sources: list = []
-        banks, msgs = export_banks(self.cfg, self.run["ae_best"], self.train, None,
+        banks, msgs = export_banks(cfg, self.run["ae_best"], self.train, None,
                                    self.bank_features, sources=sources)
         bank_groups = []
         for src, bank in zip(sources, banks):
-            g = np.full(bank.valid.shape[0], -1, np.int32)
+            g = np.full((bank.valid.shape[0], tracks.shape[1]), -1, np.int32)
             g[:len(src)] = tracks[src]
             bank_groups.append(g)
         # bank_samples puts the originals first
@@ -493,18 +522,20 @@ class Trainer:
         t0, cfg, bs = time.time(), self.cfg, self.cfg.train.batch_size
         msgs = self._chain_bank()
         banks, (groups, bank_groups) = self._chain_banks, self._tracks
-        out = []
+        out, nearest = [], []
         for idx in epoch_batches(len(self.train), bs, shuffle=False):
             rows, mask = padded_rows(idx, bs)
-            vals = jax.tree.leaves(self.chain_features(
-                self.run["ae_best"], banks, bank_groups, batch_from_samples(self.train, idx, bs),
-                groups[rows]))
-            out.append([np.asarray(v)[mask] for v in vals])
+            batch = batch_from_samples(self.train, idx, bs)
+            data = self.chain_features(self.run["ae_best"], banks, bank_groups, batch, groups[rows])
+            out.append([np.asarray(v)[mask] for v in jax.tree.leaves(data)])
+            nearest.append(np.asarray(self.chain_nearest(data, batch))[mask])
         out = [np.concatenate(c) for c in zip(*out)]
         n = len(cfg.model.windows)
         self._chain = stages.ChainData(tuple(out[:n]), tuple(out[n:2 * n]), tuple(out[2 * n:]))
-        self.log(f"[chain] bank: {', '.join(msgs)}; leave-one-out candidates of "
-                 f"{len(self.train)} training samples decoded in {time.time() - t0:.1f} s")
+        self.log(f"[chain] bank: {', '.join(msgs)}; candidates of {len(self.train)} training "
+                 f"samples held out by {cfg.train.chain_holdout}, decoded in "
+                 f"{time.time() - t0:.1f} s; truth to nearest candidate "
+                 f"{np.mean(np.concatenate(nearest)):.4f} {self.train.units}")
 
     def stage_chain(self):
         t = self.cfg.train

@@ -207,6 +207,16 @@ def chain_features(ae_params, banks, bank_groups, batch: Batch, groups, cfg: Con
     return _chain_data(ae_params, banks, bank_groups, inputs, feats, groups, cfg)
 
 
+def chain_nearest(data: ChainData, batch: Batch, cfg: Config) -> jax.Array:
+    """The oracle of a batch's `ChainData`: the truth's distance to its nearest candidate of
+    the used scales [B], in data units (the model frame's distances x its scale)."""
+    n_scales = len(data.cand) if cfg.intent.use_multiscale else 1
+    points = jnp.concatenate(data.points[:n_scales], 1)
+    valid = jnp.concatenate(data.cand[:n_scales], 1) >= 0
+    _, fut, frame = prepare(batch, cfg, None)
+    return metrics.nearest_candidate(points, valid, fut[:, -1]) * frame.scale
+
+
 def chain_logits(addr_params, banks, data: ChainData, cfg: Config):
     """The inclination's logits over every candidate of the used scales, concatenated, as eq.
     12-13 form them at inference (the addresser's scores plus its candidate head's, x omega^r
