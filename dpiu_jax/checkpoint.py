@@ -218,6 +218,13 @@ def decode_banks(stored, store_dtype: str, like_banks):
                  for d, lb in zip(stored, like_banks))
 
 
+def as_stored(banks, store_dtype: str):
+    """The banks as a model checkpoint stores and loads them (`encode_banks`, then
+    `decode_banks`): what evaluate.py retrieves from, for a trainer that validates what it
+    will ship. Float32 numpy `memory.Bank`s."""
+    return decode_banks(encode_banks(banks, store_dtype), store_dtype, banks)
+
+
 TRAINING_ONLY = ("disc",)     # parameters a model checkpoint leaves out: inference never uses them
 
 

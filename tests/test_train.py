@@ -273,6 +273,24 @@ def test_int8_banks_round_trip_within_half_a_step(trained, tmp_path):
             assert (np.abs(a - c) <= 0.5 * step * 1.01 + 1e-6).all()
 
 
+@pytest.mark.parametrize("store", ["float16", "int8"])
+def test_as_stored_banks_are_what_a_saved_model_loads(trained, tmp_path, store):
+    """`checkpoint.as_stored`, which the chain and joint stages train and validate on, gives
+    the very floats that saving and loading a model checkpoint does, and they differ from the
+    float32 banks (so validating on the float32 ones would measure another model)."""
+    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    rng = np.random.default_rng(0)
+    banks = tuple(b._replace(keys=np.asarray(b.keys) + rng.normal(0, 1e-3, b.keys.shape).astype(np.float32))
+                  for b in banks)
+    checkpoint.save_model(tmp_path / "m", params, banks, meta, store)
+    _, loaded, _ = checkpoint.load_model(tmp_path / "m", params, banks, store)
+    mine = checkpoint.as_stored(banks, store)
+    for b, x, y in zip(banks, loaded, mine):
+        for f in ("keys", "values", "starts", "dests", "valid"):
+            np.testing.assert_array_equal(np.asarray(getattr(x, f)), np.asarray(getattr(y, f)))
+        assert not np.array_equal(np.asarray(b.keys), np.asarray(y.keys))
+
+
 HOLD_LOCK = """
 import sys, time
 from dpiu_jax.train import lock

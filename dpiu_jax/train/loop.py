@@ -487,7 +487,7 @@ class Trainer:
     def _chain_bank(self):
         """The bank the chain and joint stages train on, once per process: the bank the model
         ships with (`export_banks`, with `memory.export_augment` built from copies of the
-        training samples), every row carrying the track of the sample it was built from
+        training samples, in its stored precision, `checkpoint.as_stored`), every row carrying the track of the sample it was built from
         (`track_groups`; copies keep theirs), for leave-one-out retrieval. Sets
         `_chain_banks` and `_tracks` = (the training samples' tracks [N], per scale the bank
         rows' [M]); returns export_banks' messages."""
@@ -497,6 +497,7 @@ class Trainer:
         sources: list = []
         banks, msgs = export_banks(cfg, self.run["ae_best"], self.train, None,
                                    self.bank_features, sources=sources)
+        banks = checkpoint.as_stored(banks, cfg.memory.store_dtype)   # what the model will ship
         bank_groups = []
         for src, bank in zip(sources, banks):
             g = np.full((bank.valid.shape[0], tracks.shape[1]), -1, np.int32)
@@ -571,6 +572,7 @@ class Trainer:
         def validate():
             p = self.run["joint"].params
             banks, _ = export_banks(self.cfg, p["ae"], self.train, None, self.bank_features)
+            banks = checkpoint.as_stored(banks, self.cfg.memory.store_dtype)
             return self._pred_validate(dict(p, disc=self.run["joint_disc"].params), banks)
 
         if self.meta["epoch"] == 0 and self.meta["batch"] == 0:   # start from the best states
