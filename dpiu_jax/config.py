@@ -170,6 +170,10 @@ class IntentConfig:
         L2 guess) takes the first of the K_p places and the most probable others follow, so it
         is kept even when its probability p_max ~ 1/N ranks it last (0: never; K_e: always,
         which at K_p = K_e returns the same set).
+      cover_rank_k: when K_p <= this (and K_p < K_e), the K_p of the K_e intentions are chosen
+        for coverage instead of by probability: greedily, each the one that lowers the
+        p-weighted candidates' expected distance to their nearest chosen intention most
+        (`selection.greedy_cover`), then ordered by probability (0: never).
     """
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
@@ -199,6 +203,7 @@ class IntentConfig:
     selection_power: float = 1.0
     temperature: float = 1.0
     soft_argmax_first_k: int = 0
+    cover_rank_k: int = 0
 
     def check_k(self, k: int) -> None:
         """Refuse a number of futures the model cannot give, in a user's words."""

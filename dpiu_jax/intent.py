@@ -23,7 +23,7 @@ from dpiu_jax.config import IntentConfig
 from dpiu_jax.kde import gaussian_kde, log_gaussian_kde, masked_softmax, soft_argmax
 from dpiu_jax.kmeans import cluster_sums, kmeans, kmeans_init, nearest
 from dpiu_jax.memory import filter_redundant, retrieve
-from dpiu_jax.selection import select_centers
+from dpiu_jax.selection import greedy_cover, select_centers
 
 __all__ = [
     "kmeans", "gaussian_kde", "soft_argmax", "filter_redundant", "retrieve",
@@ -245,6 +245,9 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
     p_final = masked_softmax(logit, finite)
     first = num_out <= cfg.soft_argmax_first_k
     rank = p_final.at[0].set(jnp.inf) if first else p_final                   # y_int[0] = y_max
+    if num_out <= cfg.cover_rank_k and num_out < k_e:    # the K_p that cover p best, by p
+        chosen = greedy_cover(y_all, p, y_int, finite, num_out)
+        rank = jnp.full_like(p_final, -1.0).at[chosen].set(p_final[chosen])
     _, idx = jax.lax.top_k(rank, num_out)
     top_p = p_final[idx]
     return y_int[idx], top_p / jnp.sum(top_p)

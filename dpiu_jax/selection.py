@@ -71,25 +71,34 @@ def weiszfeld(points: jax.Array, weights: jax.Array, init_centers: jax.Array,
     return c, cluster_sums(a, weights[:, None], num_clusters)[:, 0]
 
 
-@functools.partial(jax.jit, static_argnames=("num_clusters",))
-def greedy_facility(points: jax.Array, weights: jax.Array, num_clusters: int) -> jax.Array:
-    """Greedy weighted k-median over the candidate points: start from the candidate of
-    lowest objective alone, then repeatedly add the candidate that lowers
-    sum_i w_i min_j |x_i - c_j| most. Zero-weight points are never chosen. -> [C, 2]."""
-    d = _dists(points, points)                                              # [N (cand), N]
+def greedy_cover(points: jax.Array, weights: jax.Array, sites: jax.Array, allowed: jax.Array,
+                 k: int) -> jax.Array:
+    """Greedy weighted k-median with the centres taken among `sites`: first the allowed site
+    of lowest sum_i w_i |x_i - s|, then repeatedly the allowed, not yet chosen site that lowers
+    sum_i w_i min_j |x_i - c_j| most. The order is nested: its first k' picks are the greedy
+    choice for k' centres. points [N, 2], weights [N] >= 0, sites [S, 2], allowed [S] bool
+    (at least k true), k static -> [k] int32 site indices in the order chosen."""
+    d = _dists(points, sites)                                               # [S, N]
     cost0 = d @ weights                                                     # as a lone centre
-    first = jnp.argmin(jnp.where(weights > 0, cost0, jnp.inf))
-    cur = d[first]                                                          # [N] nearest dist
+    first = jnp.argmin(jnp.where(allowed, cost0, jnp.inf)).astype(jnp.int32)
 
     def body(c, carry):
-        centers, cur = carry
-        gain = jnp.maximum(cur[None, :] - d, 0.0) @ weights                # [N]
-        j = jnp.argmax(jnp.where(weights > 0, gain, -1.0))
-        return centers.at[c].set(points[j]), jnp.minimum(cur, d[j])
+        idx, cur, left = carry
+        gain = jnp.maximum(cur[None, :] - d, 0.0) @ weights                # [S]
+        j = jnp.argmax(jnp.where(left, gain, -1.0)).astype(jnp.int32)
+        return idx.at[c].set(j), jnp.minimum(cur, d[j]), left.at[j].set(False)
 
-    centers = jnp.zeros((num_clusters, 2), points.dtype).at[0].set(points[first])
-    centers, _ = jax.lax.fori_loop(1, num_clusters, body, (centers, cur))
-    return centers
+    idx = jnp.zeros((k,), jnp.int32).at[0].set(first)
+    idx, _, _ = jax.lax.fori_loop(1, k, body, (idx, d[first], allowed.at[first].set(False)))
+    return idx
+
+
+@functools.partial(jax.jit, static_argnames=("num_clusters",))
+def greedy_facility(points: jax.Array, weights: jax.Array, num_clusters: int) -> jax.Array:
+    """Greedy weighted k-median over the candidate points (`greedy_cover` with the points as
+    the sites): each centre the candidate that lowers sum_i w_i min_j |x_i - c_j| most.
+    Zero-weight points are never chosen. -> [C, 2]."""
+    return points[greedy_cover(points, weights, points, weights > 0, num_clusters)]
 
 
 @functools.partial(jax.jit, static_argnames=("method", "num_clusters", "num_iters", "restarts"))
@@ -127,4 +136,5 @@ def select_centers(points: jax.Array, weights: jax.Array, key: jax.Array, num_cl
     return cs[best], ms[best]
 
 
-__all__ = ["METHODS", "objective", "weiszfeld", "greedy_facility", "select_centers"]
+__all__ = ["METHODS", "objective", "weiszfeld", "greedy_cover", "greedy_facility",
+           "select_centers"]

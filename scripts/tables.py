@@ -717,21 +717,24 @@ def _keys_table(runs, title, name, decoded=False):
     return "\n".join(rows)
 
 
-def soft_argmax_first_table():
-    """Validation at K = 8 and 2 with eq. 14's point ranked first or by its probability, mean over
-    the evaluation keys of results/selection/soft_argmax_first/<d>_<on|off>_<key>.json
-    (experiments/soft_argmax_first.sh)."""
-    root = Path("results/selection/soft_argmax_first")
+def _on_off_table(name: str, on_label: str, ks=(8, 2)):
+    """Validation at K < 20 with one setting on and off, mean over the evaluation keys of
+    results/selection/<name>/<d>_<on|off>_<key>.json (experiments/rank_switch.sh)."""
+    root = Path("results/selection") / name
     files = sorted(root.glob("*_off_*.json")) if root.exists() else []
     if not files:
-        return "(not generated yet: run experiments/soft_argmax_first.sh)"
-    rows = ["| dataset (validation) | keys | K | ranked by probability ADE / FDE | soft-argmax first ADE / FDE | FDE change |",
+        return f"(not generated yet: run experiments/{name}.sh)"
+    rows = [f"| dataset (validation) | keys | K | ranked by probability ADE / FDE | {on_label} ADE / FDE | FDE change |",
             "|---|---:|---:|---:|---:|---:|"]
     for d in sorted({f.name.split("_off_")[0] for f in files}):
         pairs = [(json.loads(f.read_text()), json.loads(on.read_text()))
                  for f in sorted(root.glob(f"{d}_off_*.json"))
                  for on in [root / f.name.replace("_off_", "_on_")] if on.exists()]
-        for k in (8, 2):
+        if not pairs:
+            continue
+        for k in ks:
+            if f"minFDE_{k}" not in pairs[0][0]:
+                continue
             off = [headline(a, k) for a, _ in pairs]
             on = [headline(b, k) for _, b in pairs]
             mo = [statistics.mean(x[i] for x in off) for i in (0, 1)]
@@ -739,6 +742,16 @@ def soft_argmax_first_table():
             rows.append(f"| {d} | {len(pairs)} | {k} | {mo[0]:.3f} / {mo[1]:.3f} | "
                         f"{mn[0]:.3f} / {mn[1]:.3f} | {100 * (mn[1] / mo[1] - 1):+.1f} % |")
     return "\n".join(rows)
+
+
+def soft_argmax_first_table():
+    """Eq. 14's point ranked first or by its probability (experiments/soft_argmax_first.sh)."""
+    return _on_off_table("soft_argmax_first", "soft-argmax first")
+
+
+def cover_rank_table():
+    """The K intentions chosen for coverage or by probability (experiments/cover_rank.sh)."""
+    return _on_off_table("cover_rank", "chosen for coverage", ks=(14, 8, 2, 1))
 
 
 def _chain_epoch(log: Path):
@@ -803,7 +816,7 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablat
           "compact": compact_table,
           "compact_fidelity": compact_fidelity_table, "choice": choice_table,
           "restarts": restarts_table, "fewer": fewer_table, "parts": parts_table,
-          "soft_argmax_first": soft_argmax_first_table,
+          "soft_argmax_first": soft_argmax_first_table, "cover_rank": cover_rank_table,
           "chain": chain_table}
 
 

@@ -254,6 +254,34 @@ def test_soft_argmax_first_keeps_the_best_single_guess():
         np.testing.assert_allclose(sorted(np.asarray(pa)[b]), sorted(np.asarray(pb)[b]), rtol=1e-6)
 
 
+def test_cover_rank_keeps_the_intentions_that_cover_the_candidates():
+    """With K_p <= `cover_rank_k` the K_p intentions are a NumPy greedy k-median over the
+    K_e intentions of the p-weighted candidates (eq. 13), ordered by probability; at
+    K_p = K_e the output is the default's."""
+    c, s = blob_inputs(4)
+    base = dataclasses.replace(CFG, **SWITCHES[0])
+    cover = dataclasses.replace(base, cover_rank_k=base.num_intentions)
+    key = jax.random.PRNGKey(0)
+    k_e = base.num_intentions
+    y_all, p_all = predict_intentions(c, s, key, base, k_e)
+    np.testing.assert_array_equal(predict_intentions(c, s, key, cover, k_e)[0], y_all)
+    pts, p, _ = intent.inclination(c, s, base)
+    pts, p = np.asarray(pts, np.float64), np.asarray(p, np.float64)
+    for k in (1, 2, 3):
+        y, pr = predict_intentions(c, s, key, cover, k)
+        assert np.all(np.diff(np.asarray(pr), axis=1) <= 0)
+        for b in range(3):
+            sites = np.asarray(y_all[b], np.float64)
+            d = np.linalg.norm(sites[:, None] - pts[b][None], axis=-1)          # [K_e, N]
+            chosen = [int(np.argmin(d @ p[b]))]
+            for _ in range(k - 1):
+                gain = np.maximum(d[chosen].min(0)[None] - d, 0) @ p[b]
+                gain[chosen] = -1
+                chosen.append(int(np.argmax(gain)))
+            want = sorted(map(tuple, np.round(sites[chosen], 4)))
+            assert sorted(map(tuple, np.round(np.asarray(y[b], np.float64), 4))) == want
+
+
 def test_selection_power_zero_places_the_centres_without_the_scores():
     """`selection_power` = 0: eq. 15-16 place the centres by uniform weights over p's support,
     so two score vectors give the same centres (with p itself, a = 1, they move), while each

@@ -110,3 +110,30 @@ def test_temperature_is_a_rescaling_of_the_scale_weights_and_variants_run_in_the
 def test_unknown_selection_is_refused():
     with pytest.raises(ValueError, match="unknown selection method"):
         selection.select_centers(jnp.zeros((4, 2)), jnp.ones(4), jax.random.key(0), 2, 3, "median")
+
+
+def test_greedy_cover_over_other_sites_matches_numpy_and_is_nested():
+    """Sites apart from the points: the first pick is the brute-force best single site, each
+    later one the allowed, unchosen site of largest gain (a NumPy greedy), and the first k'
+    of a k-long order are the k'-long order."""
+    x, w = cloud(3)
+    rng = np.random.default_rng(3)
+    sites = rng.normal(size=(9, 2)).astype(np.float32) * 2
+    allowed = np.ones(9, bool)
+    allowed[[1, 5]] = False
+    got = np.asarray(selection.greedy_cover(jnp.asarray(x), jnp.asarray(w), jnp.asarray(sites),
+                                            jnp.asarray(allowed), 5))
+    d = np.linalg.norm(sites[:, None].astype(np.float64) - x[None], axis=-1)    # [S, N]
+    want = [int(np.argmin(np.where(allowed, d @ w, np.inf)))]
+    cur = d[want[0]]
+    for _ in range(4):
+        gain = np.maximum(cur[None] - d, 0) @ w
+        gain[~allowed] = -1
+        gain[want] = -1
+        want.append(int(np.argmax(gain)))
+        cur = np.minimum(cur, d[want[-1]])
+    np.testing.assert_array_equal(got, want)
+    assert not set(got) & {1, 5} and len(set(got)) == 5
+    short = selection.greedy_cover(jnp.asarray(x), jnp.asarray(w), jnp.asarray(sites),
+                                   jnp.asarray(allowed), 3)
+    np.testing.assert_array_equal(np.asarray(short), got[:3])

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Validation at K < 20 with and without one inference setting of the intentions' ranking,
+# three evaluation keys per dataset -> results/selection/<NAME>/<d>_<on|off>_<key>.json
+#   bash experiments/rank_switch.sh NAME SETTING [DATA_ROOT] [datasets...]
+# e.g. NAME = soft_argmax_first, SETTING = intent.soft_argmax_first_k=20. KS (default "8 2")
+# sets the K evaluated.
+set -euo pipefail
+NAME=$1
+SETTING=$2
+ROOT=${3:-${DPIU_DATA:-../shared/data}}
+shift 3 || shift $#
+PY=${PY:-.venv/bin/python}
+KS=${KS:-"8 2"}
+OUT=results/selection/$NAME
+mkdir -p "$OUT"
+for d in ${*:-sdd zara1}; do
+  for s in ${KEYS:-1 2 3}; do
+    [ -f "$OUT/${d}_off_$s.json" ] || "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" \
+        --checkpoint "$d" --split val --k $KS --no-calibration --seed "$s" --json "$OUT/${d}_off_$s.json"
+    [ -f "$OUT/${d}_on_$s.json" ] || "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" \
+        --checkpoint "$d" --split val --k $KS --no-calibration --seed "$s" --set "$SETTING" \
+        --json "$OUT/${d}_on_$s.json"
+  done
+done
