@@ -30,6 +30,11 @@ UCY_INTENT = dict(omega=(8.0, 7.0, 6.0), num_retrieved=(120, 180, 240), prefilte
 # zara1 by 1.8 % (2.4 % over three more evaluation keys) and of zara2 by 1.3 %.
 ZARA_INTENT = dict(UCY_INTENT, selection="facility", temperature=2.0)
 INTENT = {"univ": UCY_INTENT, "zara1": ZARA_INTENT, "zara2": ZARA_INTENT}
+# Below K = 20 ETH-UCY and SDD keep the K intentions that cover the p-weighted candidates best
+# instead of the K most probable (experiments/cover_rank.sh, docs/experiments.md): validation
+# minFDE_8 falls by 6-13 % and minFDE_2 by 4-11 % on these six splits (ApolloScape loses at
+# K = 14, 8 and 1 and keeps the paper's ranking).
+COVER_RANK_K = 19
 
 # MemoNet's ETH-UCY length (100 epochs), validated every 5 epochs, a stage stopping 25 epochs
 # after its best validation score; addresser stages at 1024 agents per step, learning rates x2.
@@ -49,7 +54,8 @@ def eth_ucy_config(scene: str) -> Config:
         model=ModelConfig(),
         memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768, **EXPORT.get(scene, {})),
         intent=IntentConfig(**{**dict(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
-                                      kde_bandwidth=0.3, literal_bandwidth=0.05),
+                                      kde_bandwidth=0.3, literal_bandwidth=0.05,
+                                      cover_rank_k=COVER_RANK_K),
                                **INTENT.get(scene, {})}),
         train=TrainConfig(seed=1, batch_size=256, addr_batch_size=1024, lr_schedule="cosine",
                           addr_label_thresh=1.0, dest_noise=0.05, ckpt_every_steps=200,

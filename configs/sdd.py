@@ -15,6 +15,8 @@ The exported bank adds mirror images of the (already time-reversed) training sam
 from dpiu_jax.config import (Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig,
                              ScaleConfig, TrainConfig)
 
+from ._eth_ucy import COVER_RANK_K  # the K < 20 choice, shared by every dataset
+
 # 150 autoencoder epochs and 100 addresser and cGAN epochs (MemoNet: 600 per stage; this is
 # what fits one 3-hour working session on 2 CPU cores with the decays completing), validated
 # every 5 epochs, a stage stopping 30 epochs after its best validation score. The addresser
@@ -43,7 +45,7 @@ def get_config():
         # (results/selection/sdd_fewer*.jsonl, sdd_restarts*.jsonl; docs/performance.md)
         intent=IntentConfig(num_retrieved=(60, 90, 120), prefilter=(100, 120, 150),
                             kde_bandwidth=0.75, literal_bandwidth=0.05,
-                            selection_restarts=4, kmeans_iters=6),
+                            selection_restarts=4, kmeans_iters=6, cover_rank_k=COVER_RANK_K),
         train=TrainConfig(seed=0, batch_size=256, addr_batch_size=1024, lr_schedule="cosine",
                           addr_label_thresh=4.0, dest_noise=0.25, ckpt_every_steps=200,
                           **LONG_SCHEDULE),

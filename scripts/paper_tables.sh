@@ -2,7 +2,8 @@
 # Every result table of the README from the shipped checkpoints, in one command (raw outputs
 # under results/; SKIP_HEADLINE=1 skips the Tables I-III / baseline evaluations, SKIP_K=1 Table IV):
 #   Tables I-III - scripts/baselines.sh + scripts/evaluate_all.sh -> results/{baselines,models}/,
-#   Table IV  - SDD at K = 20, 14, 8, 2 (with the decline rates),
+#   Table IV  - SDD at K = 20, 14, 8, 2 (with the decline rates; K < 20 also ranked by probability;
+#               KSETS="sdd eth ..." adds other datasets),
 #   Table VI  - ablations (multiscale, inclination, coarse-intention dropout; the KDE prior on
 #               the PRIOR list only: at K = 20 it can only re-order the intentions),
 #   mean ± std over 3 evaluation keys for the headline numbers.
@@ -10,8 +11,8 @@
 #   ABLATE="sdd eth hotel univ zara1 zara2" SEEDS="sdd eth hotel univ zara1 zara2 apolloscape" bash scripts/paper_tables.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
-ABLATE=${ABLATE:-"sdd eth hotel univ zara1 zara2"}
-SEEDS=${SEEDS:-"sdd eth hotel univ zara1 zara2 apolloscape"}
+ABLATE=${ABLATE-"sdd eth hotel univ zara1 zara2"}   # ABLATE= (empty): none
+SEEDS=${SEEDS-"sdd eth hotel univ zara1 zara2 apolloscape"}   # SEEDS=: none
 PRIOR=${PRIOR:-"sdd"}
 source "$(dirname "$0")/_common.sh"
 OUT=results/paper
@@ -23,8 +24,15 @@ if [[ -z "${SKIP_HEADLINE:-}" ]]; then
   PY="$PY" bash scripts/evaluate_all.sh "$ROOT"
 fi
 if [[ -z "${SKIP_K:-}" ]]; then
-  "$PY" evaluate.py --data-root "$ROOT" --dataset sdd --checkpoint checkpoints/sdd --k 20 14 8 2 \
-      --json "$OUT/sdd_k.json" | tee "$OUT/sdd_k.txt"
+  for d in ${KSETS:-sdd}; do
+    "$PY" evaluate.py --data-root "$ROOT" --dataset "$d" --checkpoint "checkpoints/$d" --k 20 14 8 2 \
+        --json "$OUT/${d}_k.json" | tee "$OUT/${d}_k.txt"
+    # the same K < 20 ranked by probability, as the paper (the shipped models but ApolloScape's
+    # choose for coverage)
+    "$PY" evaluate.py --data-root "$ROOT" --dataset "$d" --checkpoint "checkpoints/$d" --k 14 8 2 \
+        --no-calibration --set intent.cover_rank_k=0 --json "$OUT/${d}_k_by_probability.json" \
+        | tee "$OUT/${d}_k_by_probability.txt"
+  done
 fi
 
 declare -A VARIANT=(

@@ -86,13 +86,38 @@ def k_table():
     da, df = decline_table(ade), decline_table(fde)
     paper = {20: (8.29, 12.13, None, None), 14: (9.40, 14.94, 13.39, 23.17), 8: (10.91, 18.82, 16.06, 25.97),
              2: (15.56, 29.94, 42.62, 59.09)}
-    rows = ["| K | ADE (px) | ADE% | FDE (px) | FDE% | paper ADE (ADE%) | paper FDE (FDE%) |", "|---:|---:|---:|---:|---:|---|---|"]
+    q = Path("results/paper/sdd_k_by_probability.json")
+    prob = json.loads(q.read_text()) if q.exists() else {}
+    rows = ["| K | ADE (px) | ADE% | FDE (px) | FDE% | ranked by probability ADE / FDE (px) "
+            "| paper ADE (ADE%) | paper FDE (FDE%) |", "|---:|---:|---:|---:|---:|---:|---|---|"]
     for k in ks:
         pa = paper.get(k)
         pad = f"{pa[0]}" + (f" ({pa[2]}%)" if pa and pa[2] else "") if pa else ""
         pfd = f"{pa[1]}" + (f" ({pa[3]}%)" if pa and pa[3] else "") if pa else ""
+        pr = (f"{prob[f'ADE_at_minFDE_{k}']:.2f} / {prob[f'minFDE_{k}']:.2f}"
+              if f"minFDE_{k}" in prob else "")
         rows.append(f"| {k} | {ade[k]:.2f} | {'' if k not in da else f'{da[k]:.2f}%'} | {fde[k]:.2f} | "
-                    f"{'' if k not in df else f'{df[k]:.2f}%'} | {pad} | {pfd} |")
+                    f"{'' if k not in df else f'{df[k]:.2f}%'} | {pr} | {pad} | {pfd} |")
+    return "\n".join(rows)
+
+
+def k_all_table():
+    """K = 14, 8, 2 on the test splits, the shipped choice for coverage against the paper's
+    ranking by probability (results/paper/<d>_k.json, <d>_k_by_probability.json, written by
+    scripts/paper_tables.sh with KSETS)."""
+    rows = ["| dataset (test) | units | K | ranked by probability ADE / FDE | shipped (chosen for coverage) ADE / FDE | FDE change |",
+            "|---|---|---:|---:|---:|---:|"]
+    for d in DATASETS:
+        a, b = Path(f"results/paper/{d}_k_by_probability.json"), Path(f"results/paper/{d}_k.json")
+        if not (a.exists() and b.exists()):
+            continue
+        off, on = json.loads(a.read_text()), json.loads(b.read_text())
+        for k in (14, 8, 2):
+            (ao, fo), (an, fn) = headline(off, k), headline(on, k)
+            rows.append(f"| {d} | {on['units']} | {k} | {ao:.3f} / {fo:.3f} | {an:.3f} / {fn:.3f} | "
+                        f"{100 * (fn / fo - 1):+.1f} % |")
+    if len(rows) == 2:
+        return "(not generated yet: KSETS=... bash scripts/paper_tables.sh)"
     return "\n".join(rows)
 
 
@@ -807,7 +832,7 @@ def chain_table():
     return "\n".join(rows)
 
 
-TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "ablation": ablation_table,
+TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_table, "ablation": ablation_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
           "train_speed": train_speed_table, "recurrent": recurrent_table, "schedule": schedule_table,
