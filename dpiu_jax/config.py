@@ -173,7 +173,8 @@ class IntentConfig:
       cover_rank_k: when K_p <= this (and K_p < K_e), the K_p of the K_e intentions are chosen
         for coverage instead of by probability: greedily, each the one that lowers the
         p-weighted candidates' expected distance to their nearest chosen intention most
-        (`selection.greedy_cover`), then ordered by probability (0: never).
+        (`selection.greedy_cover`), then ordered by probability (0: never). Where both
+        apply it overrides `soft_argmax_first_k`.
     """
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)

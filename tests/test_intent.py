@@ -280,6 +280,9 @@ def test_cover_rank_keeps_the_intentions_that_cover_the_candidates():
                 chosen.append(int(np.argmax(gain)))
             want = sorted(map(tuple, np.round(sites[chosen], 4)))
             assert sorted(map(tuple, np.round(np.asarray(y[b], np.float64), 4))) == want
+    both = dataclasses.replace(cover, soft_argmax_first_k=k_e)       # the coverage choice wins
+    np.testing.assert_array_equal(predict_intentions(c, s, key, both, 2)[0],
+                                  predict_intentions(c, s, key, cover, 2)[0])
 
 
 def test_selection_power_zero_places_the_centres_without_the_scores():

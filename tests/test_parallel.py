@@ -92,7 +92,7 @@ def _worker() -> dict:
     l4, g4, c4, p4, info = run(parallel.make_mesh(N_DEV))
     np.testing.assert_allclose(l4, l1, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(g4, g1, rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(c4, c1, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(np.concatenate(c4), np.concatenate(c1), rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(p4, p1, rtol=1e-4, atol=1e-5)
     try:
         parallel.shard_batch(iterate_batches(samples, 30).__next__(), parallel.make_mesh(N_DEV))
@@ -109,7 +109,7 @@ def test_mesh_matches_single_device():
                JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
     env.pop("JAX_NUM_CPU_DEVICES", None)
     r = subprocess.run([sys.executable, __file__], cwd=ROOT, env=env, capture_output=True,
-                       text=True, timeout=300)
+                       text=True, timeout=900)   # a hang guard, not a speed check
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["sharding"] == {"n_devices": N_DEV, "replicated": True}

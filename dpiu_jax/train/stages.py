@@ -241,7 +241,8 @@ def chain_logits(addr_params, banks, data: ChainData, cfg: Config):
     return jnp.concatenate(logits, 1), jnp.concatenate(points, 1)
 
 
-def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True):
+def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True,
+                cover: bool = True):
     """The three per-agent terms of the chain loss (all differentiable in the logits):
 
     - nll: -log sum_i p_i N(truth; y_i, h^2 I), p = softmax(logits) (eq. 13), h =
@@ -252,7 +253,8 @@ def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True)
       best-of-K distance that minFDE_K measures (0 unless `best_of_k`).
     - cover: the expected distance of the nearest of K_e candidates drawn from p to the
       truth, / h (`metrics.expected_min_distance`): a best-of-K target that, unlike `best`,
-      needs no clustering and pays for weight piled where the truth is not.
+      needs no clustering and pays for weight piled where the truth is not (0 unless
+      `cover`).
 
     logits [B, N] (-inf = missing), points [B, N, 2], truth [B, 2] -> four [B]."""
     h = chain_bandwidth(cfg)
@@ -262,14 +264,15 @@ def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True)
     y_max = jnp.einsum("bn,bnd->bd", p, points)
     l_int = jnp.linalg.norm(y_max - truth, axis=-1) / h
     k_e, iters = cfg.intent.num_intentions, cfg.intent.kmeans_iters
-    cover = metrics.expected_min_distance(points, p, truth, k_e) / h
+    l_cover = (metrics.expected_min_distance(points, p, truth, k_e) / h if cover
+               else jnp.zeros_like(nll))
     if not best_of_k:
-        return nll, l_int, jnp.zeros_like(nll), cover
+        return nll, l_int, jnp.zeros_like(nll), l_cover
     keys = jax.random.split(key, logits.shape[0])
     centers = jax.vmap(lambda y, w, k: kmeans.kmeans(y, w, k, k_e - 1, iters)[0])(points, p, keys)
     ints = jnp.concatenate([y_max[:, None], centers], 1)                       # [B, K_e, 2]
     d = jnp.sqrt(jnp.sum((ints - truth[:, None]) ** 2, -1) + 1e-12)
-    return nll, l_int, jnp.min(d, -1) / h, cover
+    return nll, l_int, jnp.min(d, -1) / h, l_cover
 
 
 def chain_bandwidth(cfg: Config) -> float:
@@ -283,7 +286,7 @@ def chain_loss(addr_params, banks, data: ChainData, truth, mask, key, cfg: Confi
     four terms' averages."""
     w = tuple(cfg.train.chain_weights) + (0.0,) * (4 - len(cfg.train.chain_weights))
     logits, points = chain_logits(addr_params, banks, data, cfg)
-    terms = chain_terms(logits, points, truth, key, cfg, best_of_k=w[2] != 0)
+    terms = chain_terms(logits, points, truth, key, cfg, best_of_k=w[2] != 0, cover=w[3] != 0)
     total = sum(wi * t for wi, t in zip(w, terms))
     return masked_mean(total, mask), tuple(masked_mean(t, mask) for t in terms)
 
