@@ -243,7 +243,7 @@ def chain_logits(addr_params, banks, data: ChainData, cfg: Config):
 
 def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True,
                 cover: bool = True):
-    """The three per-agent terms of the chain loss (all differentiable in the logits):
+    """The four per-agent terms of the chain loss (all differentiable in the logits):
 
     - nll: -log sum_i p_i N(truth; y_i, h^2 I), p = softmax(logits) (eq. 13), h =
       `chain_bandwidth` (`metrics.endpoint_nll`): the calibration of the inclination.
