@@ -102,31 +102,6 @@ class _Stop(Exception):
     pass
 
 
-@pytest.mark.slow
-def test_resume_after_interruption_matches_uninterrupted(trained, tmp_path, monkeypatch):
-    original = loop.Trainer.save
-    calls = {"n": 0}
-
-    def flaky_save(self):
-        original(self)
-        calls["n"] += 1
-        if calls["n"] in (2, 5):           # "killed" right after the 2nd and the 5th save
-            raise _Stop
-
-    monkeypatch.setattr(loop.Trainer, "save", flaky_save)
-    for _ in range(3):
-        try:
-            loop.train_and_evaluate(tiny_config(), tmp_path, progress=False, log=lambda *_: None)
-            break
-        except _Stop:
-            pass
-    assert calls["n"] > 5
-    _, p_ref, b_ref, _ = evaluation.load_checkpoint(trained)
-    _, p_res, b_res, _ = evaluation.load_checkpoint(tmp_path)
-    for x, y in zip(_leaves((p_ref, b_ref)), _leaves((p_res, b_res))):
-        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
-
-
 def test_unreadable_checkpoint_gives_clear_error(trained, tmp_path):
     import shutil
     bad = tmp_path / "bad"
@@ -359,8 +334,24 @@ def _fill_disk_at(monkeypatch, nth: int):
 
 
 @pytest.mark.slow
-def test_a_full_disk_is_one_line_and_the_resume_stays_exact(trained, tmp_path, monkeypatch):
-    _fill_disk_at(monkeypatch, 4)
+def test_a_kill_then_a_full_disk_and_the_resume_stays_exact(trained, tmp_path, monkeypatch):
+    """Killed right after the 2nd save, then the disk fills at the next run's 3rd save (a
+    half-written folder left behind), then a clean resume: the final model equals the
+    uninterrupted one."""
+    original = loop.Trainer.save
+    calls = {"n": 0}
+
+    def killed_save(self):
+        original(self)
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise _Stop
+
+    monkeypatch.setattr(loop.Trainer, "save", killed_save)
+    with pytest.raises(_Stop):
+        loop.train_and_evaluate(tiny_config(), tmp_path, progress=False, log=lambda *_: None)
+    monkeypatch.undo()
+    _fill_disk_at(monkeypatch, 3)
     with pytest.raises(checkpoint.CheckpointError) as e:
         loop.train_and_evaluate(tiny_config(), tmp_path, progress=False, log=lambda *_: None)
     msg = str(e.value)
