@@ -409,8 +409,13 @@ def test_init_from_a_trained_model_runs_only_the_chain_stage(trained, tmp_path):
                                                "train.chain_holdout": "scene_time"})
     meta = loop.train_and_evaluate(cfg, tmp_path, init_from=str(trained), progress=False,
                                    log=lambda *_: None)
-    assert set(meta["seconds"]) == {"chain", "joint"} and meta["init_from"] == str(trained)
-    _, p0, b0, _ = evaluation.load_checkpoint(trained)
+    _, p0, b0, m0 = evaluation.load_checkpoint(trained)
+    assert meta["init_from"] == str(trained)
+    # the inherited stages keep their recorded times; this run's own add to theirs
+    assert set(meta["seconds"]) == set(m0["seconds"]) | {"chain", "joint"}
+    for stage, t in m0["seconds"].items():
+        assert (meta["seconds"][stage] >= t) if stage in ("chain", "joint") else \
+            (meta["seconds"][stage] == t), stage
     c1, p1, b1, _ = evaluation.load_checkpoint(tmp_path)
     assert c1.model.addresser == "attention"
     for part in ("ae", "gen"):
@@ -436,7 +441,7 @@ def test_cli_init_from_takes_the_models_config(trained, tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     cfg, _, _, meta = evaluation.load_checkpoint(wd)
     assert cfg == config_lib.replace(tiny_config(), **{"train.chain_lr": 0.0005})
-    assert set(meta["seconds"]) == {"chain", "joint"}
+    assert {"ae", "addr", "gan", "chain", "joint"} <= set(meta["seconds"])
     r = _run("train.py", "--init-from", str(trained), "--dataset", "eth", "--workdir", str(tmp_path / "x"))
     assert r.returncode == 2 and "is a synthetic model, not eth" in r.stderr
 

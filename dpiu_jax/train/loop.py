@@ -212,9 +212,12 @@ class Trainer:
         """Start from a trained model (a name, model dir or workdir): its networks become the
         best states of the stages before "chain" (parameters the config adds, e.g. an
         addresser's learned scale, keep their fresh values), the training banks are rebuilt
-        from its autoencoders (eq. 9), and the run goes on at the "chain" stage."""
+        from its autoencoders (eq. 9), its stages' training times are carried over, and the run
+        goes on at the "chain" stage."""
         from dpiu_jax import evaluation
-        _, loaded, _, _ = evaluation.load_checkpoint(path)
+        _, loaded, _, source = evaluation.load_checkpoint(path)
+        # the model's training time includes the stages it inherits
+        self.meta["seconds"] = dict(source.get("seconds", {}))
         fresh = best_params(self.run)
         got = dict(jax.tree_util.tree_flatten_with_path(loaded)[0])
         leaves, tree = jax.tree_util.tree_flatten_with_path(fresh)
