@@ -29,6 +29,7 @@ settings() {
     cand_cover) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(0.0,0.0,0.0,1.0)" ;;
     cand_nll_cover) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0,1.0)" ;;
     cand_nll_st) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0) train.chain_holdout='scene_time'" ;;
+    cand_nll_st_whole) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0) train.chain_holdout='scene_time' train.val_max=0" ;;
     cand_cover_st) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(0.0,0.0,0.0,1.0) train.chain_holdout='scene_time'" ;;
     nll_slow) echo "model.addresser='scaled' train.chain_weights=(1.0,0.0,0.0) train.chain_lr=0.0001" ;;
     best_slow) echo "model.addresser='scaled' train.chain_weights=(0.0,0.0,1.0) train.chain_lr=0.0001" ;;
