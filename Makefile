@@ -10,7 +10,7 @@ BIN := $(VENV)/bin
 CONSTRAINTS := $(firstword $(wildcard requirements/py$(PYVER).txt) $(if $(filter 313,$(PYVER)),requirements/py312.txt))
 PIP_C := $(if $(CONSTRAINTS),-c $(CONSTRAINTS))
 
-.PHONY: install install-test demo test test-all test-wheel bench clean
+.PHONY: install install-test demo test test-all bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -33,10 +33,6 @@ test: install-test
 
 test-all: install-test
 	$(BIN)/python -m pytest tests $(XDIST) --durations=15
-
-# The built wheel in a fresh venv, outside the checkout (one slow test; CI runs it on 3.12).
-test-wheel: install-test
-	$(BIN)/python -m pytest tests/test_wheel.py
 
 # `make bench OLD=/path/to/older/checkout` also times that checkout and this one back to back.
 bench: install
