@@ -67,7 +67,8 @@ def train_main(argv=None):
                     help="start from a trained model (a name such as zara1, a model dir or a "
                          "workdir), with its config unless --config is given, and run the "
                          "stages after its own: \"chain\" and \"joint\" (set "
-                         "train.chain_epochs, train.joint_epochs)")
+                         "train.chain_epochs, train.joint_epochs), or from an earlier stage "
+                         "on (train.init_stage)")
     ap.add_argument("--seed", type=int, help="override train.seed")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config field, e.g. --set train.ae_epochs=5 (repeatable)")

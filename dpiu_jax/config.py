@@ -248,6 +248,12 @@ class TrainConfig:
       joint_lr: its Adam learning rate (the paper: 1e-6), for both of its optax states.
       joint_weights: (w_ae, w_chain, w_gen), the weights of the autoencoder loss, the chain
         loss (its own terms weighted by `chain_weights`) and the generator's loss.
+      init_stage: the stage a run started from a trained model (`--init-from`) goes on at:
+        "chain" (the default: every network comes from the model), or an earlier one after
+        "bank" ("addr_warm", "addr", "gan"), which trains that stage and every later one
+        again; a network that none of the earlier stages trains starts fresh (from
+        "addr_warm": the addressers and the cGAN; from "gan": the cGAN). The retrained
+        ablations of Table VI use it (`experiments/retrain_ablation.sh`).
       eval_every: validate every this many epochs.
       patience: stop a validated stage once this many epochs have passed since its best
         validation score (0: always run all its epochs). The best state is kept either way.
@@ -281,6 +287,7 @@ class TrainConfig:
     joint_epochs: int = 0
     joint_lr: float = 1e-6
     joint_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
+    init_stage: str = "chain"
     eval_every: int = 1
     patience: int = 0
     ckpt_every_steps: int = 200

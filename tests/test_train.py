@@ -432,6 +432,40 @@ def test_init_from_a_trained_model_runs_only_the_chain_stage(trained, tmp_path):
 
 
 @pytest.mark.slow
+def test_init_stage_retrains_that_stage_and_the_later_ones_from_fresh_networks(trained, tmp_path):
+    """`train.init_stage="addr_warm"`: the autoencoders (and so the banks) are the model's,
+    the addressers and the cGAN train again from the fresh networks a new run starts with
+    (the same as a run from scratch has after its "bank" stage), and only the autoencoder's
+    and bank's recorded times are carried over; a stage before "addr_warm" is refused."""
+    cfg = config_lib.replace(tiny_config(), **{"train.init_stage": "addr_warm"})
+    log = []
+    tr = loop.Trainer(cfg, tmp_path, init_from=str(trained), progress=False, log=log.append)
+    _, p0, b0, m0 = evaluation.load_checkpoint(trained)
+    start = loop.fresh_run(cfg)
+    for part, key in (("ae", "ae_best"), ("addr", "addr_best"), ("gen", "gen_best")):
+        want = p0[part] if part == "ae" else start[key]
+        for x, y in zip(_leaves(want), _leaves(tr.run[key])):
+            np.testing.assert_array_equal(x, y)
+    meta = tr.run_all()
+    _, p1, b1, _ = evaluation.load_checkpoint(tmp_path)
+    for x, y in zip(_leaves(p0["ae"]), _leaves(p1["ae"])):
+        np.testing.assert_array_equal(x, y)
+    for x, y in zip(_leaves(b0), _leaves(b1)):
+        np.testing.assert_array_equal(x, y)
+    assert any(line.startswith("[addr_warm] epoch") for line in log)
+    assert any(line.startswith("[gan] epoch") for line in log)
+    for part in ("addr", "gen"):
+        assert any(not np.array_equal(x, y) for x, y in zip(_leaves(p0[part]), _leaves(p1[part])))
+    for stage in ("ae", "bank"):
+        assert meta["seconds"][stage] == m0["seconds"][stage]
+    assert meta["seconds"]["addr"] != m0["seconds"]["addr"]
+    bad = config_lib.replace(tiny_config(), **{"train.init_stage": "ae"})
+    with pytest.raises(ValueError, match="train.init_stage must be one of"):
+        loop.Trainer(bad, tmp_path / "bad", init_from=str(trained), progress=False,
+                     log=lambda *_: None)
+
+
+@pytest.mark.slow
 def test_cli_init_from_takes_the_models_config(trained, tmp_path):
     """`train.py --init-from MODEL` trains with the model's own config (here with one field
     overridden), and refuses a --dataset the model was not trained on, in one line."""

@@ -210,15 +210,25 @@ class Trainer:
 
     def _init_from(self, path: str):
         """Start from a trained model (a name, model dir or workdir): its networks become the
-        best states of the stages before "chain" (parameters the config adds, e.g. an
-        addresser's learned scale, keep their fresh values), the training banks are rebuilt
-        from its autoencoders (eq. 9), its stages' training times are carried over, and the run
-        goes on at the "chain" stage."""
+        best states of the stages before `train.init_stage` (parameters the config adds, e.g.
+        an addresser's learned scale, keep their fresh values; a network that only that
+        stage and later ones train keeps its fresh values too), the training banks are rebuilt
+        from its autoencoders (eq. 9), the training times of the stages it keeps are carried
+        over, and the run goes on at `train.init_stage`."""
         from dpiu_jax import evaluation
+        start = self.cfg.train.init_stage
+        if start not in stages.STAGES[2:]:
+            raise ValueError(f"train.init_stage must be one of {stages.STAGES[2:]}, not {start!r}")
+        si = stages.STAGES.index(start)
         _, loaded, _, source = evaluation.load_checkpoint(path)
         # the model's training time includes the stages it inherits
-        self.meta["seconds"] = dict(source.get("seconds", {}))
+        self.meta["seconds"] = {k: v for k, v in source.get("seconds", {}).items()
+                                if k not in stages.STAGES[si:]}
         fresh = best_params(self.run)
+        # the networks whose first training stage comes at or after `start` start fresh
+        first = {"ae": "ae", "addr": "addr_warm", "gen": "gan", "disc": "gan"}
+        loaded = {k: loaded.get(k, fresh[k]) if stages.STAGES.index(first[k]) < si else fresh[k]
+                  for k in fresh}
         got = dict(jax.tree_util.tree_flatten_with_path(loaded)[0])
         leaves, tree = jax.tree_util.tree_flatten_with_path(fresh)
         out = []
@@ -236,7 +246,7 @@ class Trainer:
         self.run.update(ae_best=p["ae"], addr_best=p["addr"], gen_best=p["gen"])
         self.run["disc"] = self.run["disc"].replace(params=p["disc"])
         self.run["banks"], msgs = build_banks(self.cfg, p["ae"], self.train, self.bank_features)
-        self.meta["stage"] = stages.STAGES.index("chain")
+        self.meta["stage"] = si
         self.meta["init_from"] = str(path)
         self.log(f"[init] networks from {path}; training banks rebuilt: " + ", ".join(msgs))
 
