@@ -30,6 +30,11 @@ settings() {
     cand_nll_cover) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0,1.0)" ;;
     cand_nll_st) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0) train.chain_holdout='scene_time'" ;;
     cand_nll_st_whole) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(1.0,0.0,0.0) train.chain_holdout='scene_time' train.val_max=0" ;;
+    # the same at a 10x learning rate, a kernel a third as wide (h = 0.25 model units), and
+    # with the coverage term beside the likelihood
+    cand_nll_st_whole_lr10) echo "$(settings cand_nll_st_whole) train.chain_lr=0.01" ;;
+    cand_nll_st_whole_h025) echo "$(settings cand_nll_st_whole) train.chain_bandwidth=0.25" ;;
+    cand_nll_cover_st_whole) echo "$(settings cand_nll_st_whole) train.chain_weights=(1.0,0.0,0.0,1.0)" ;;
     cand_cover_st) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(0.0,0.0,0.0,1.0) train.chain_holdout='scene_time'" ;;
     nll_slow) echo "model.addresser='scaled' train.chain_weights=(1.0,0.0,0.0) train.chain_lr=0.0001" ;;
     best_slow) echo "model.addresser='scaled' train.chain_weights=(0.0,0.0,1.0) train.chain_lr=0.0001" ;;
