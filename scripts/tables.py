@@ -161,6 +161,33 @@ def ablation_table():
     return "\n".join(rows) if any_ else "(not generated yet: run scripts/paper_tables.sh)"
 
 
+def ablation_retrained_table():
+    """Table VI's parts off at inference on the shipped networks against models retrained
+    without them (scripts/retrain_ablation.sh), test and validation, K = 20."""
+    rows = ["| dataset | variant | test ADE / FDE, switched off at inference | test ADE / FDE, "
+            "retrained without it | validation minFDE_20: switched off / retrained |",
+            "|---|---|---:|---:|---:|"]
+    P = Path("results/paper")
+    rd = lambda p: json.loads(p.read_text()) if p.exists() else None   # noqa: E731
+    pair = lambda r: "{:.3f} / {:.3f}".format(*headline(r)) if r else ""   # noqa: E731
+    fde = lambda r: f"{r['minFDE_20']:.3f}" if r else ""   # noqa: E731
+    for d in DATASETS:
+        if not any(P.glob(f"retrained_*_{d}.json")):
+            continue
+        full, full_val = rd(Path(f"results/models/{d}.json")), rd(P / f"ablation_full_{d}_val.json")
+        rows.append(f"| {d} ({(full or {}).get('units', '')}) | full DPIU (shipped) | {pair(full)} | | "
+                    f"{fde(full_val)} |")
+        for key, label in (("no_multiscale", "without multiscale"),
+                           ("no_inclination", "without inclination"),
+                           ("no_dropout", "without coarse-intention dropout")):
+            sw, re_ = rd(P / f"ablation_{key}_{d}.json"), rd(P / f"retrained_{key}_{d}.json")
+            sw_val, re_val = rd(P / f"ablation_{key}_{d}_val.json"), rd(P / f"retrained_{key}_{d}_val.json")
+            rows.append(f"| | {label} | {pair(sw)} | {pair(re_)} | {fde(sw_val)} / {fde(re_val)} |")
+    if len(rows) == 2:
+        return "(not generated yet: bash scripts/retrain_ablation.sh)"
+    return "\n".join(rows)
+
+
 def _spread(rs):
     """Headline ADE / FDE of several results: (ADEs, FDEs, "ADE mean ± std | FDE mean ± std")."""
     import statistics
@@ -833,6 +860,7 @@ def chain_table():
 
 
 TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_table, "ablation": ablation_table,
+          "ablation_retrained": ablation_retrained_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
           "train_speed": train_speed_table, "recurrent": recurrent_table, "schedule": schedule_table,

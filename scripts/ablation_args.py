@@ -1,0 +1,74 @@
+"""The train.py arguments of one retrained Table VI row (scripts/retrain_ablation.sh), one per line.
+
+    python scripts/ablation_args.py DATASET VARIANT base|chain
+
+A shipped model with a chain stage was made in two runs: its stages before "chain" with the
+dataset's config, then the chain stage `--init-from` that model with the settings of
+experiments/train_chain.sh (the CHAIN fields below). A retrained row is made the same way:
+  base  - the stages before "chain" with the shipped config, its CHAIN fields taken back from
+          configs/<dataset>.py: no_multiscale from scratch with model.windows=(8,), the others
+          from the shipped autoencoders (train.init_stage='addr_warm');
+  chain - the chain stage on top of the base run's model with the shipped CHAIN fields
+          (printed only where the shipped model has a chain stage and the row keeps the
+          inclination, which is what the chain stage trains).
+Every run switches the row's part off (`intent.use_*=False`) in training as at inference
+(no_multiscale has one window: nothing to switch)."""
+from __future__ import annotations
+
+import sys
+
+from dpiu_jax import checkpoint, config, configs, models
+
+OFF = {"no_multiscale": "intent.use_multiscale", "no_inclination": "intent.use_inclination",
+       "no_dropout": "intent.use_dropout"}
+# the fields a chain-stage run (experiments/train_chain.sh) sets on top of the model it starts from
+CHAIN = ("model.addresser", "model.candidate_hidden", "train.chain_epochs", "train.chain_lr",
+         "train.chain_weights", "train.chain_bandwidth", "train.chain_holdout",
+         "train.joint_epochs", "train.joint_lr", "train.joint_weights", "train.eval_every",
+         "train.patience", "train.val_max")
+
+
+def flat(cfg) -> dict:
+    d = config.to_dict(cfg)
+    return {f"{p}.{k}": v for p in d if isinstance(d[p], dict) for k, v in d[p].items()}
+
+
+def sets(pairs: dict) -> list[str]:
+    out = []
+    for k, v in pairs.items():
+        v = tuple(v) if isinstance(v, list) else v
+        out += ["--set", f"{k}={v!r}"]
+    return out
+
+
+def has_chain(dataset: str) -> bool:
+    return flat(shipped(dataset))["train.chain_epochs"] > 0
+
+
+def shipped(dataset: str):
+    return config.from_dict(checkpoint.read_model_meta(models.resolve(f"checkpoints/{dataset}"))["config"])
+
+
+def args(dataset: str, variant: str, step: str) -> list[str]:
+    if variant not in OFF:
+        raise SystemExit(f"unknown variant {variant!r}; one of {', '.join(OFF)}")
+    ship, own = flat(shipped(dataset)), flat(configs.load(dataset))
+    off = {} if variant == "no_multiscale" else {OFF[variant]: False}   # one window: moot
+    if step == "chain":
+        if not has_chain(dataset) or variant == "no_inclination":
+            return []
+        return sets({**{k: ship[k] for k in CHAIN}, **off})
+    if step != "base":
+        raise SystemExit(f"step must be base or chain, not {step!r}")
+    base = {**{k: v for k, v in ship.items() if k in own and v != own[k]},
+            **{k: own[k] for k in CHAIN}, **off}
+    if variant == "no_inclination":
+        base.update({"train.chain_epochs": 0, "train.joint_epochs": 0})
+    if variant == "no_multiscale":
+        base["model.windows"] = (8,)
+        return ["--dataset", dataset] + sets({k: v for k, v in base.items() if v != own.get(k)})
+    return ["--init-from", f"checkpoints/{dataset}", "--set", "train.init_stage='addr_warm'"] + sets(base)
+
+
+if __name__ == "__main__":
+    print("\n".join(args(*sys.argv[1:4])))
