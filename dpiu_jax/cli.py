@@ -95,6 +95,8 @@ def train_main(argv=None):
         if args.init_from and not args.config:
             from dpiu_jax import checkpoint, models
             cfg = config_lib.from_dict(checkpoint.read_model_meta(models.resolve(args.init_from))["config"])
+            # where the model's own run started says nothing about where this one starts
+            cfg = config_lib.replace(cfg, **{"train.init_stage": "chain"})
             if args.dataset and args.dataset != cfg.data.dataset:
                 raise ValueError(f"--init-from {args.init_from} is a {cfg.data.dataset} model, "
                                  f"not {args.dataset}")

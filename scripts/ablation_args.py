@@ -57,7 +57,7 @@ def args(dataset: str, variant: str, step: str) -> list[str]:
     if step == "chain":
         if not has_chain(dataset) or variant == "no_inclination":
             return []
-        return sets({**{k: ship[k] for k in CHAIN}, **off})
+        return sets({**{k: ship[k] for k in CHAIN}, "train.init_stage": "chain", **off})
     if step != "base":
         raise SystemExit(f"step must be base or chain, not {step!r}")
     base = {**{k: v for k, v in ship.items() if k in own and v != own[k]},

@@ -459,6 +459,12 @@ def test_init_stage_retrains_that_stage_and_the_later_ones_from_fresh_networks(t
     for stage in ("ae", "bank"):
         assert meta["seconds"][stage] == m0["seconds"][stage]
     assert meta["seconds"]["addr"] != m0["seconds"]["addr"]
+    # a later `train.py --init-from` that model starts at "chain", not where the model's run did
+    r = _run("train.py", "--init-from", str(tmp_path), "--workdir", str(tmp_path / "next"),
+             "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "[chain] epoch" in r.stdout and "[addr_warm]" not in r.stdout and "[gan]" not in r.stdout
+    assert evaluation.load_checkpoint(tmp_path / "next")[0].train.init_stage == "chain"
     bad = config_lib.replace(tiny_config(), **{"train.init_stage": "ae"})
     with pytest.raises(ValueError, match="train.init_stage must be one of"):
         loop.Trainer(bad, tmp_path / "bad", init_from=str(trained), progress=False,

@@ -213,17 +213,19 @@ class Trainer:
         best states of the stages before `train.init_stage` (parameters the config adds, e.g.
         an addresser's learned scale, keep their fresh values; a network that only that
         stage and later ones train keeps its fresh values too), the training banks are rebuilt
-        from its autoencoders (eq. 9), the training times of the stages it keeps are carried
-        over, and the run goes on at `train.init_stage`."""
+        from its autoencoders (eq. 9), the training times of its stages are carried over (from
+        a stage before "chain": of those before it), and the run goes on at
+        `train.init_stage`."""
         from dpiu_jax import evaluation
         start = self.cfg.train.init_stage
         if start not in stages.STAGES[2:]:
             raise ValueError(f"train.init_stage must be one of {stages.STAGES[2:]}, not {start!r}")
         si = stages.STAGES.index(start)
         _, loaded, _, source = evaluation.load_checkpoint(path)
-        # the model's training time includes the stages it inherits
-        self.meta["seconds"] = {k: v for k, v in source.get("seconds", {}).items()
-                                if k not in stages.STAGES[si:]}
+        # the model's training time includes the stages it inherits: all of them when it goes
+        # on from the whole model, those before `start` when it trains networks afresh
+        keep = stages.STAGES if si >= stages.STAGES.index("chain") else stages.STAGES[:si]
+        self.meta["seconds"] = {k: v for k, v in source.get("seconds", {}).items() if k in keep}
         fresh = best_params(self.run)
         # the networks whose first training stage comes at or after `start` start fresh
         first = {"ae": "ae", "addr": "addr_warm", "gen": "gan", "disc": "gan"}
