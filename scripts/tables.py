@@ -182,7 +182,8 @@ def ablation_retrained_table():
                            ("no_dropout", "without coarse-intention dropout")):
             sw, re_ = rd(P / f"ablation_{key}_{d}.json"), rd(P / f"retrained_{key}_{d}.json")
             sw_val, re_val = rd(P / f"ablation_{key}_{d}_val.json"), rd(P / f"retrained_{key}_{d}_val.json")
-            rows.append(f"| | {label} | {pair(sw)} | {pair(re_)} | {fde(sw_val)} / {fde(re_val)} |")
+            val = " / ".join(fde(r) or "-" for r in (sw_val, re_val)) if sw_val or re_val else ""
+            rows.append(f"| | {label} | {pair(sw)} | {pair(re_)} | {val} |")
     if len(rows) == 2:
         return "(not generated yet: bash scripts/retrain_ablation.sh)"
     return "\n".join(rows)
