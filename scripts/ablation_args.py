@@ -1,6 +1,8 @@
 """The train.py arguments of one retrained Table VI row (scripts/retrain_ablation.sh), one per line.
 
-    python scripts/ablation_args.py DATASET VARIANT base|chain
+    python scripts/ablation_args.py DATASET VARIANT base|chain|off
+
+(`off`: the --set that switches the row's part off at inference.)
 
 A shipped model with a chain stage was made in two runs: its stages before "chain" with the
 dataset's config, then the chain stage `--init-from` that model with the settings of
@@ -52,6 +54,8 @@ def shipped(dataset: str):
 def args(dataset: str, variant: str, step: str) -> list[str]:
     if variant not in OFF:
         raise SystemExit(f"unknown variant {variant!r}; one of {', '.join(OFF)}")
+    if step == "off":
+        return [f"{OFF[variant]}=False"]
     ship, own = flat(shipped(dataset)), flat(configs.load(dataset))
     off = {} if variant == "no_multiscale" else {OFF[variant]: False}   # one window: moot
     if step == "chain":

@@ -24,7 +24,7 @@ mkdir -p "$OUT" runs/ablation
 for d in ${DATASETS:-sdd univ}; do
   evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_full_${d}_val" --split val
   for v in ${VARIANTS:-no_multiscale no_inclination no_dropout}; do
-    off=$(sed 's/^no_/intent.use_/' <<< "$v")=False
+    off=$("$PY" scripts/ablation_args.py "$d" "$v" off)
     evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_${v}_${d}_val" --split val --set "$off"
     wd=runs/ablation/${d}_$v
     mapfile -t base < <("$PY" scripts/ablation_args.py "$d" "$v" base)
