@@ -253,7 +253,7 @@ class TrainConfig:
         "bank" ("addr_warm", "addr", "gan"), which trains that stage and every later one
         again; a network that none of the earlier stages trains starts fresh (from
         "addr_warm": the addressers and the cGAN; from "gan": the cGAN). The retrained
-        ablations of Table VI use it (`experiments/retrain_ablation.sh`).
+        ablations of Table VI use it (`scripts/retrain_ablation.sh`).
       eval_every: validate every this many epochs.
       patience: stop a validated stage once this many epochs have passed since its best
         validation score (0: always run all its epochs). The best state is kept either way.

@@ -16,6 +16,9 @@ One JSON line per run goes to stdout and to --out.
   # every variant relative to the paper's chain on a checkpoint shipped with another selection:
   python experiments/selection_study.py --checkpoint runs/zara1_long --paper-base \
       --data-root ../shared/data --out results/selection/zara1_long.jsonl
+  # each variant with the inclination p and with uniform weights, under the same keys:
+  python experiments/selection_study.py --checkpoint checkpoints/sdd --data-root ../shared/data \\
+      --variants 0 4 8 --also-uniform --eval-seeds 1234 1 2 3 --out results/selection/sdd_pu.jsonl
 """
 import argparse
 import json
@@ -80,6 +83,9 @@ def main():
     ap.add_argument("--paper-base", action="store_true",
                     help="apply every variant on top of the paper's chain (the last variant), not "
                          "on the checkpoint's own selection settings (zara1, zara2: facility)")
+    ap.add_argument("--also-uniform", action="store_true",
+                    help="evaluate every variant a second time with the inclination off "
+                         "(intent.use_inclination=False: uniform weights), under the same key")
     args = ap.parse_args()
 
     import jax
@@ -118,7 +124,9 @@ def main():
                                            for n in cfg.intent.num_retrieved))))
     variants = [VARIANTS[i] for i in args.variants] if args.variants else VARIANTS
     for seed in args.eval_seeds or [None]:
-        for ov in variants:
+        for ov in [v for ov in variants
+                   for v in ([ov, {**ov, "intent.use_inclination": False}]
+                             if args.also_uniform else [ov])]:
             c = config_lib.replace(cfg, **ov) if ov else cfg
             res, _ = evaluation.evaluate_model(c, params, banks, val, [20], eval_seed=seed)
             emit(dict(overrides=ov, **({} if seed is None else {"eval_seed": seed}),

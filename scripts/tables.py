@@ -743,6 +743,36 @@ def parts_table():
     return "\n".join(out)
 
 
+def p_uniform_table():
+    """Each eq. 15-16 selection with the inclination p and with uniform weights on the same
+    evaluation keys (experiments/selection_study.py --also-uniform),
+    results/selection/<d>_pu.jsonl: mean ± std of minFDE_20 over the keys and p's change
+    against uniform (negative: p helps)."""
+    files = sorted(Path("results/selection").glob("*_pu.jsonl"))
+    if not files:
+        return "(not generated yet: run experiments/selection_study.py --also-uniform)"
+    sd = lambda x: statistics.stdev(x) if len(x) > 1 else 0.0
+    rows = ["| dataset, selection (validation, K = 20) | keys | minFDE_20, inclination p | "
+            "minFDE_20, uniform | p against uniform |", "|---|---:|---:|---:|---:|"]
+    for f in files:
+        groups = {}
+        for r in _jsonl(f):
+            if "eval_seed" not in r:
+                continue
+            ov = dict(r["overrides"])
+            on = ov.pop("intent.use_inclination", True)
+            groups.setdefault(json.dumps(ov, sort_keys=True), {})[(r["eval_seed"], on)] = r["minFDE_20"]
+        for key, g in groups.items():
+            seeds = sorted({s for s, _ in g if (s, True) in g and (s, False) in g})
+            p, u = [g[(s, True)] for s in seeds], [g[(s, False)] for s in seeds]
+            ov = json.loads(key)
+            name = ", ".join(f"{k.split('.')[1]} {v}" for k, v in ov.items()) or "shipped"
+            rows.append(f"| {_jsonl(f)[0]['dataset']}, {name} | {len(seeds)} | "
+                        f"{statistics.mean(p):.3f} ± {sd(p):.3f} | {statistics.mean(u):.3f} ± {sd(u):.3f} | "
+                        f"{100 * (statistics.mean(p) / statistics.mean(u) - 1):+.2f} % |")
+    return "\n".join(rows)
+
+
 def _keys_table(runs, title, name, decoded=False):
     """Rows of one experiment over several evaluation keys: mean ± std of minADE_20 / minFDE_20
     per override set, the change of the mean minFDE_20 against the no-override runs on the same
@@ -871,6 +901,7 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_ta
           "compact_fidelity": compact_fidelity_table, "choice": choice_table,
           "restarts": restarts_table, "fewer": fewer_table, "parts": parts_table,
           "soft_argmax_first": soft_argmax_first_table, "cover_rank": cover_rank_table,
+          "p_uniform": p_uniform_table,
           "chain": chain_table}
 
 
