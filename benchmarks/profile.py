@@ -68,6 +68,11 @@ def profile(cfg, params, banks, batch, key, k, calls):
                           lambda p, q, vals, i, pa: net.apply(p, q, vals, i, pa,
                                                               method=IntentionNet.decode_dest),
                           params["ae"][r], q, bank.values, idx, past))
+        if cfg.model.candidate_hidden:                       # added to the addresser's scores
+            s_top = s_top[:, :n] + row(
+                f"scale {r}: candidate head over the {n} decoded",
+                lambda p, q, d: addr.apply(p, q, d, method=Addresser.candidate_score),
+                params["addr"][r], q, coarse[-1])
         scores.append(s_top[:, :n])
     row("coarse_intentions (all scales, one jit)", lambda p, bk, i: model.coarse_intentions(p, bk, i, cfg)[:2],
         params, banks, inputs)

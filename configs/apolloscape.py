@@ -2,6 +2,8 @@
 Paper §IV-B: θ = 1, L = 240/300/360; 6 observed + 6 predicted; windows 6/5/3 (3/4 and 1/2)."""
 from dpiu_jax.config import Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig, TrainConfig
 
+from ._eth_ucy import COVER_RANK_K  # the K < 20 choice, shared by every dataset
+
 
 def get_config():
     return Config(
@@ -10,7 +12,8 @@ def get_config():
         model=ModelConfig(windows=(6, 5, 3)),
         memory=MemoryConfig(theta_his=1.0, theta_des=1.0, capacity=8192),
         intent=IntentConfig(num_retrieved=(240, 300, 360), prefilter=(300, 375, 450),
-                            kde_bandwidth=1.0, literal_bandwidth=0.05),
+                            kde_bandwidth=1.0, literal_bandwidth=0.05,
+                            cover_rank_k=COVER_RANK_K),
         # ETH-UCY's long schedule (no MemoNet schedule exists for ApolloScape; its 21,819
         # training samples are of ETH-UCY's size). Short schedule: --set train.ae_epochs=8
         # --set train.addr_warm_epochs=1 --set train.addr_epochs=2 --set train.gan_epochs=3

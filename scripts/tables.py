@@ -743,6 +743,95 @@ def parts_table():
     return "\n".join(out)
 
 
+def _before_after():
+    """{dataset: {side: {name: record}}}: "before" from results/before_after/before_<d>_<name>.json
+    (scripts/before_after.sh), "after" from the shipped models' own raw output (the validation
+    calibration, the test split at K = 20, 14, 8, 2 where Table IV's run exists, else K = 20,
+    Table VI's switches)."""
+    runs = {}
+    for f in sorted(Path("results/before_after").glob("before_*.json")):
+        d, name = f.stem[len("before_"):].split("_", 1)
+        runs.setdefault(d, {}).setdefault("before", {})[name] = json.loads(f.read_text())
+    for d, sides in runs.items():
+        after = {}
+        for name, path in (("val", f"results/calibration/{d}_val.json"),
+                           ("test", f"results/paper/{d}_k.json"), ("test", f"results/models/{d}.json"),
+                           *((p, f"results/paper/ablation_{p}_{d}.json")
+                             for p in ("no_inclination", "no_dropout", "no_multiscale"))):
+            if name not in after and Path(path).exists():
+                after[name] = json.loads(Path(path).read_text())
+        sides["after"] = after
+    order = ["eth", "hotel", "univ", "zara1", "zara2", "sdd", "apolloscape"]
+    return {d: runs[d] for d in sorted(runs, key=lambda x: order.index(x) if x in order else 99)}
+
+
+def _ade(r, k):
+    """The benchmark's ADE_K: ADE of the FDE-best on SDD, minADE elsewhere."""
+    return r[f"ADE_at_minFDE_{k}"] if r["dataset"] == "sdd" else r[f"minADE_{k}"]
+
+
+def before_after_val_table():
+    """Validation, before the chain work and today (scripts/before_after.sh): the endpoint NLL
+    under p and under uniform weights (one fitted width per run), the oracle gap, minFDE_20."""
+    runs = _before_after()
+    if not runs:
+        return "(not generated yet: run scripts/before_after.sh)"
+    rows = ["| dataset | models | candidates | NLL p / uniform (nats) | p − uniform | truth to nearest "
+            "candidate / of the 20 | minFDE_20 |", "|---|---|---:|---:|---:|---:|---:|"]
+    for d, sides in runs.items():
+        for side in ("before", "after"):
+            r = sides.get(side, {}).get("val")
+            if r and "nll_inclination" in r:
+                rows.append(f"| {d} | {side} | {r['candidates']:.0f} | {r['nll_inclination']:.3f} / "
+                            f"{r['nll_uniform']:.3f} | {r['nll_inclination'] - r['nll_uniform']:+.3f} | "
+                            f"{r['oracle_candidates']:.3f} / {r['oracle_intentions_20']:.3f} | "
+                            f"{r['minFDE_20']:.3f} |")
+    return "\n".join(rows)
+
+
+def before_after_k_table():
+    """Test, before and today (scripts/before_after.sh): ADE / FDE at K = 20, 14, 8, 2 (ADE of
+    the FDE-best on SDD, minADE elsewhere)."""
+    runs = _before_after()
+    if not runs:
+        return "(not generated yet: run scripts/before_after.sh)"
+    rows = ["| dataset | models | K = 20 | K = 14 | K = 8 | K = 2 | FDE_20 change |",
+            "|---|---|---:|---:|---:|---:|---:|"]
+    for d, sides in runs.items():
+        base = sides.get("before", {}).get("test")
+        for side in ("before", "after"):
+            r = sides.get(side, {}).get("test")
+            if not r:
+                continue
+            cells = " | ".join(f"{_ade(r, k):.3f} / {r[f'minFDE_{k}']:.3f}" if f"minFDE_{k}" in r else ""
+                               for k in (20, 14, 8, 2))
+            ch = (f"{100 * (r['minFDE_20'] / base['minFDE_20'] - 1):+.1f} %"
+                  if base and side == "after" else "")
+            rows.append(f"| {d} | {side} | {cells} | {ch} |")
+    return "\n".join(rows)
+
+
+def before_after_ablation_table():
+    """Table VI's inference switches on test, before and today (scripts/before_after.sh): the
+    change of minFDE_20 with each part switched off, against the same models whole."""
+    runs = _before_after()
+    if not runs:
+        return "(not generated yet: run scripts/before_after.sh)"
+    parts = ("no_inclination", "no_dropout", "no_multiscale")
+    rows = ["| dataset | models | minFDE_20, whole | without inclination | without dropout | "
+            "without multiscale |", "|---|---|---:|---:|---:|---:|"]
+    for d, sides in runs.items():
+        for side in ("before", "after"):
+            rs = sides.get(side, {})
+            if "test" not in rs:
+                continue
+            full = rs["test"]["minFDE_20"]
+            cells = " | ".join(f"{100 * (rs[p]['minFDE_20'] / full - 1):+.1f} %" if p in rs else ""
+                               for p in parts)
+            rows.append(f"| {d} | {side} | {full:.3f} | {cells} |")
+    return "\n".join(rows)
+
+
 def p_uniform_table():
     """Each eq. 15-16 selection with the inclination p and with uniform weights on the same
     evaluation keys (experiments/selection_study.py --also-uniform),
@@ -901,7 +990,8 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_ta
           "compact_fidelity": compact_fidelity_table, "choice": choice_table,
           "restarts": restarts_table, "fewer": fewer_table, "parts": parts_table,
           "soft_argmax_first": soft_argmax_first_table, "cover_rank": cover_rank_table,
-          "p_uniform": p_uniform_table,
+          "p_uniform": p_uniform_table, "before_after_val": before_after_val_table,
+          "before_after_k": before_after_k_table, "before_after_ablation": before_after_ablation_table,
           "chain": chain_table}
 
 
