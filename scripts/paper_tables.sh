@@ -27,7 +27,7 @@ if [[ -z "${SKIP_K:-}" ]]; then
   for d in ${KSETS:-sdd}; do
     "$PY" evaluate.py --data-root "$ROOT" --dataset "$d" --checkpoint "checkpoints/$d" --k 20 14 8 2 \
         --json "$OUT/${d}_k.json" | tee "$OUT/${d}_k.txt"
-    # the same K < 20 ranked by probability, as the paper (the shipped models but ApolloScape's
+    # the same K < 20 ranked by probability, as the paper (the shipped models
     # choose for coverage)
     "$PY" evaluate.py --data-root "$ROOT" --dataset "$d" --checkpoint "checkpoints/$d" --k 14 8 2 \
         --no-calibration --set intent.cover_rank_k=0 --json "$OUT/${d}_k_by_probability.json" \
