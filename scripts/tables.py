@@ -755,6 +755,7 @@ def _before_after():
     for d, sides in runs.items():
         after = {}
         for name, path in (("val", f"results/calibration/{d}_val.json"),
+                           ("whole", f"results/models/{d}.json"),   # Table VI's full row
                            ("test", f"results/paper/{d}_k.json"), ("test", f"results/models/{d}.json"),
                            *((p, f"results/paper/ablation_{p}_{d}.json")
                              for p in ("no_inclination", "no_dropout", "no_multiscale"))):
@@ -825,7 +826,7 @@ def before_after_ablation_table():
             rs = sides.get(side, {})
             if "test" not in rs:
                 continue
-            full = rs["test"]["minFDE_20"]
+            full = rs.get("whole", rs["test"])["minFDE_20"]
             cells = " | ".join(f"{100 * (rs[p]['minFDE_20'] / full - 1):+.1f} %" if p in rs else ""
                                for p in parts)
             rows.append(f"| {d} | {side} | {full:.3f} | {cells} |")
