@@ -17,7 +17,8 @@ BEFORE_REV=${BEFORE_REV:-fc45473}
 HERE=$(pwd)
 PY=${PY:-.venv/bin/python}
 [[ $PY = /* ]] || PY=$HERE/$PY
-OUT=$HERE/results/before_after
+source "$(dirname "$0")/_common.sh"   # evaluate_to, run from inside the older checkout
+OUT=${OUT:-$HERE/results/before_after}
 TREE=$HERE/runs/before_tree
 mkdir -p "$OUT" runs
 [ -d "$TREE" ] || git worktree add -q --detach "$TREE" "$BEFORE_REV"
@@ -25,14 +26,12 @@ run() {   # run DATASET NAME evaluate.py-args...: one evaluation in the older ch
   local d=$1 name=$2
   shift 2
   [ -f "$OUT/before_${d}_$name.json" ] && return 0
-  (cd "$TREE" && "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "checkpoints/$d" \
-      "$@" --json "$OUT/before_${d}_$name.json" > "$OUT/before_${d}_$name.txt")
-  tail -1 "$OUT/before_${d}_$name.txt"
+  (cd "$TREE" && evaluate_to "$d" "checkpoints/$d" "$OUT/before_${d}_$name" "$@") | tail -1
 }
 for d in $SETS; do
-  run "$d" val --split val --k 20
+  run "$d" val --split val
   run "$d" test --k 20 14 8 2
   for part in inclination dropout multiscale; do
-    run "$d" "no_$part" --k 20 --no-calibration --set "intent.use_$part=False"
+    run "$d" "no_$part" --no-calibration --set "intent.use_$part=False"
   done
 done

@@ -8,6 +8,7 @@
 Needs the project's environment (.venv/bin/python): Table IV uses dpiu_jax.metrics and
 several tables read configs/.
 """
+import functools
 import json
 import re
 import statistics
@@ -743,6 +744,7 @@ def parts_table():
     return "\n".join(out)
 
 
+@functools.lru_cache(maxsize=None)
 def _before_after():
     """{dataset: {side: {name: record}}}: "before" from results/before_after/before_<d>_<name>.json
     (scripts/before_after.sh), "after" from the shipped models' own raw output (the validation
@@ -764,11 +766,6 @@ def _before_after():
         sides["after"] = after
     order = ["eth", "hotel", "univ", "zara1", "zara2", "sdd", "apolloscape"]
     return {d: runs[d] for d in sorted(runs, key=lambda x: order.index(x) if x in order else 99)}
-
-
-def _ade(r, k):
-    """The benchmark's ADE_K: ADE of the FDE-best on SDD, minADE elsewhere."""
-    return r[f"ADE_at_minFDE_{k}"] if r["dataset"] == "sdd" else r[f"minADE_{k}"]
 
 
 def before_after_val_table():
@@ -804,7 +801,7 @@ def before_after_k_table():
             r = sides.get(side, {}).get("test")
             if not r:
                 continue
-            cells = " | ".join(f"{_ade(r, k):.3f} / {r[f'minFDE_{k}']:.3f}" if f"minFDE_{k}" in r else ""
+            cells = " | ".join("{:.3f} / {:.3f}".format(*headline(r, k)) if f"minFDE_{k}" in r else ""
                                for k in (20, 14, 8, 2))
             ch = (f"{100 * (r['minFDE_20'] / base['minFDE_20'] - 1):+.1f} %"
                   if base and side == "after" else "")
@@ -845,8 +842,8 @@ def p_uniform_table():
     rows = ["| dataset, selection (validation, K = 20) | keys | minFDE_20, inclination p | "
             "minFDE_20, uniform | p against uniform |", "|---|---:|---:|---:|---:|"]
     for f in files:
-        groups = {}
-        for r in _jsonl(f):
+        groups, runs = {}, _jsonl(f)
+        for r in runs:
             if "eval_seed" not in r:
                 continue
             ov = dict(r["overrides"])
@@ -857,7 +854,7 @@ def p_uniform_table():
             p, u = [g[(s, True)] for s in seeds], [g[(s, False)] for s in seeds]
             ov = json.loads(key)
             name = ", ".join(f"{k.split('.')[1]} {v}" for k, v in ov.items()) or "shipped"
-            rows.append(f"| {_jsonl(f)[0]['dataset']}, {name} | {len(seeds)} | "
+            rows.append(f"| {runs[0]['dataset']}, {name} | {len(seeds)} | "
                         f"{statistics.mean(p):.3f} ± {sd(p):.3f} | {statistics.mean(u):.3f} ± {sd(u):.3f} | "
                         f"{100 * (statistics.mean(p) / statistics.mean(u) - 1):+.2f} % |")
     return "\n".join(rows)
