@@ -243,6 +243,10 @@ class TrainConfig:
         joint stages (`train.loop.holdout_groups`): "track" (the sample's own track and its
         copies) or "scene_time" (also every row of its scene whose window overlaps its own
         in time: the agents walking beside it, which the validation split never has).
+      chain_select: what the chain stage keeps its best epoch by, on validation: "minfde"
+        (the minFDE_K of its K intentions, one evaluation key) or "nll" (the true endpoint's
+        likelihood under the inclination, `evaluation.calibration` at the one kernel width that
+        fits uniform weights best at the stage's start: smooth, and free of the keys' noise).
       joint_epochs: epochs of the "joint" stage (0: not run), Section IV-B's fine-tuning of
         all modules together (`train.stages.joint_loss`), after the chain stage.
       joint_lr: its Adam learning rate (the paper: 1e-6), for both of its optax states.
@@ -284,6 +288,7 @@ class TrainConfig:
     chain_weights: tuple[float, ...] = (1.0, 0.0, 0.0)
     chain_bandwidth: float = 0.0
     chain_holdout: str = "track"
+    chain_select: str = "minfde"
     joint_epochs: int = 0
     joint_lr: float = 1e-6
     joint_weights: tuple[float, ...] = (1.0, 1.0, 1.0)

@@ -495,3 +495,31 @@ def test_validation_subset_is_evenly_spaced_and_val_max_0_is_the_whole_split():
     np.testing.assert_array_equal(sub.obs[0], whole.obs[0])
     np.testing.assert_array_equal(sub.obs[-1], whole.obs[-1])
     np.testing.assert_array_equal(full.obs, whole.obs)
+
+
+@pytest.mark.slow
+def test_chain_select_nll_keeps_the_epoch_of_the_lowest_validation_likelihood(trained, tmp_path):
+    """train.chain_select = "nll": every chain epoch logs the validation NLL beside minFDE, the
+    width is fitted once at the stage's start (to uniform weights, as evaluate.py fits it), and
+    the exported addresser is the epoch with the lowest NLL: `evaluation.calibration` of the
+    exported model at that width gives the kept score."""
+    cfg = config_lib.replace(tiny_config(), **{"train.chain_epochs": 3, "train.chain_lr": 0.05,
+                                               "train.chain_select": "nll"})
+    meta = loop.train_and_evaluate(cfg, tmp_path, init_from=str(trained), progress=False,
+                                   log=lambda *_: None)
+    recs = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    chain = [r for r in recs if r.get("stage") == "chain" and "val_nll" in r]
+    assert [r["epoch"] for r in chain] == [0, 1, 2, 3]
+    assert all(r["val_score"] == r["val_nll"] and "val_intent_minFDE" in r for r in chain)
+    assert meta["best"]["chain"] == min(r["val_nll"] for r in chain)
+    c0, p0, b0, _ = evaluation.load_checkpoint(trained)         # the stage's start
+    _, val = loop.load_training_data(c0, None)
+    grid = evaluation.calibration(c0, p0, b0, val, evaluation.bandwidth_grid(val))
+    assert chain[0]["val_nll_uniform"] == pytest.approx(float(np.min(grid["nll_uniform"])), rel=1e-5)
+    h = float(grid["bandwidths"][int(np.argmin(grid["nll_uniform"]))])
+    c1, p1, b1, _ = evaluation.load_checkpoint(tmp_path)
+    kept = evaluation.calibration(c1, p1, b1, val, [h])
+    assert float(kept["nll_inclination"][0]) == pytest.approx(meta["best"]["chain"], rel=1e-5)
+    bad = config_lib.replace(cfg, **{"train.chain_select": "fde"})
+    with pytest.raises(ValueError, match="train.chain_select"):
+        loop.Trainer(bad, tmp_path / "bad", progress=False, log=lambda *_: None).stage_chain()

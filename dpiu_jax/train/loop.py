@@ -24,7 +24,7 @@ from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches, load_split
 from dpiu_jax.data.batching import batch_from_samples, epoch_batches, num_batches, padded_rows
 from dpiu_jax.data.samples import concatenate
-from dpiu_jax import checkpoint
+from dpiu_jax import checkpoint, evaluation
 from dpiu_jax.train import lock, parallel, stages
 
 def load_training_data(cfg: Config, data_root):
@@ -39,6 +39,7 @@ def load_training_data(cfg: Config, data_root):
 
 
 BANK_AUGMENTS = ("reverse", "mirror")
+CHAIN_SELECT = ("minfde", "nll")
 
 
 def bank_samples(samples, augment: tuple[str, ...] = ()):
@@ -557,11 +558,14 @@ class Trainer:
         t = self.cfg.train
         if t.chain_epochs <= 0:
             return
+        if t.chain_select not in CHAIN_SELECT:
+            raise ValueError(f"train.chain_select must be one of {CHAIN_SELECT}, not {t.chain_select!r}")
         if self._chain is None:
             self._build_chain()
-        validate = lambda: self._int_validate(self._chain_banks)  # noqa: E731
+        validate = functools.partial(self._chain_validate, t.chain_select)
         if self.meta["epoch"] == 0 and self.meta["batch"] == 0:   # its own optimizer state
             self.run["addr"] = stages.make_state(self.run["addr_best"], t.chain_lr, t.clip)
+            self.meta.pop("chain_nll_width", None)
             self._validate_start("chain", validate)
 
         def step(batch, rows, key):
@@ -571,6 +575,26 @@ class Trainer:
             return loss
         self._epochs("chain", t.chain_epochs, step, validate, "addr_best",
                      batch_size=t.addr_batch_size)
+
+    def _chain_validate(self, select: str) -> dict:
+        """The chain stage's validation: minFDE_K of the intentions and, with `select` "nll",
+        the true endpoint's NLL under the inclination and under uniform weights (nats per
+        agent) at one kernel width, fitted to uniform weights at the stage's start and kept in
+        the run's metadata, so that a resumed stage scores its epochs alike."""
+        val = self._int_validate(self._chain_banks)
+        if select == "minfde":
+            return val
+        params = {"ae": self.run["ae_best"], "addr": self.run["addr"].params}
+        h = self.meta.get("chain_nll_width")
+        if h is None:
+            grid = evaluation.calibration(self.cfg, params, self._chain_banks, self.val,
+                                          evaluation.bandwidth_grid(self.val))
+            h = float(grid["bandwidths"][int(np.argmin(grid["nll_uniform"]))])
+            self.meta["chain_nll_width"] = h
+        out = evaluation.calibration(self.cfg, params, self._chain_banks, self.val, [h])
+        nll = float(out["nll_inclination"][0])
+        return {**val, "val_nll": nll, "val_nll_uniform": float(out["nll_uniform"][0]),
+                "val_score": nll}
 
     def stage_joint(self):
         """All modules fine-tuned together (Section IV-B, `stages.joint_step`) on the chain
