@@ -1,6 +1,6 @@
 """The train.py arguments of one retrained Table VI row (scripts/retrain_ablation.sh), one per line.
 
-    python scripts/ablation_args.py DATASET VARIANT base|chain|off
+    python scripts/ablation_args.py DATASET VARIANT base|chain|chain2|off
 
 (`off`: the --set that switches the row's part off at inference.)
 
@@ -12,7 +12,10 @@ experiments/train_chain.sh (the CHAIN fields below). A retrained row is made the
           from the shipped autoencoders (train.init_stage='addr_warm');
   chain - the chain stage on top of the base run's model with the shipped CHAIN fields
           (printed only where the shipped model has a chain stage and the row keeps the
-          inclination, which is what the chain stage trains).
+          inclination, which is what the chain stage trains);
+  chain2 - where the shipped model went through the chain stage twice (TWO_RUNS: the first
+          run's fields that differ from the shipped ones), the second run on top of the
+          first: `chain` then prints the first run's fields, `chain2` the shipped ones.
 Every run switches the row's part off (`intent.use_*=False`) in training as at inference
 (no_multiscale has one window: nothing to switch)."""
 from __future__ import annotations
@@ -27,7 +30,11 @@ OFF = {"no_multiscale": "intent.use_multiscale", "no_inclination": "intent.use_i
 CHAIN = ("model.addresser", "model.candidate_hidden", "train.chain_epochs", "train.chain_lr",
          "train.chain_weights", "train.chain_bandwidth", "train.chain_holdout",
          "train.joint_epochs", "train.joint_lr", "train.joint_weights", "train.eval_every",
-         "train.patience", "train.val_max")
+         "train.patience", "train.val_max", "train.chain_select")
+# models made by two chain runs (experiments/train_chain.sh twice): the first run's settings
+# where they differ from the shipped model's (SDD: cand_nll_cover_st_whole, then
+# cand_nll_cover_st_whole_nllsel_lr3 on top of it)
+TWO_RUNS = {"sdd": {"train.chain_lr": 0.001, "train.chain_epochs": 6, "train.chain_select": "minfde"}}
 
 
 def flat(cfg) -> dict:
@@ -58,12 +65,15 @@ def args(dataset: str, variant: str, step: str) -> list[str]:
         return [f"{OFF[variant]}=False"]
     ship, own = flat(shipped(dataset)), flat(configs.load(dataset))
     off = {} if variant == "no_multiscale" else {OFF[variant]: False}   # one window: moot
-    if step == "chain":
+    if step in ("chain", "chain2"):
         if not has_chain(dataset) or variant == "no_inclination":
             return []
-        return sets({**{k: ship[k] for k in CHAIN}, "train.init_stage": "chain", **off})
+        if step == "chain2" and dataset not in TWO_RUNS:
+            return []
+        first = TWO_RUNS.get(dataset, {}) if step == "chain" else {}
+        return sets({**{k: ship[k] for k in CHAIN}, **first, "train.init_stage": "chain", **off})
     if step != "base":
-        raise SystemExit(f"step must be base or chain, not {step!r}")
+        raise SystemExit(f"step must be base, chain or chain2, not {step!r}")
     base = {**{k: v for k, v in ship.items() if k in own and v != own[k]},
             **{k: own[k] for k in CHAIN}, **off}
     if variant == "no_inclination":

@@ -9,7 +9,8 @@
 #                    trains the inclination, which is off),
 #   no_dropout     - the same keeping every coarse intention;
 # where D ships a chain stage, no_multiscale and no_dropout run it on top (a second run,
-# runs/ablation/D_V on runs/ablation/D_V/base). Each is evaluated with the part off at K = 20
+# runs/ablation/D_V on runs/ablation/D_V/base; where D's went through it twice, SDD's, a
+# third, runs/ablation/D_V/again on runs/ablation/D_V). Each is evaluated with the part off at K = 20
 # on the test split and on validation, beside the shipped model on validation, whole and with
 # the part switched off at inference (the test split's are scripts/paper_tables.sh's).
 # Raw output: results/paper/retrained_<variant>_<D>{,_val}.{json,txt}, the training logs
@@ -29,6 +30,7 @@ for d in ${DATASETS:-sdd univ}; do
     wd=runs/ablation/${d}_$v
     mapfile -t base < <("$PY" scripts/ablation_args.py "$d" "$v" base)
     mapfile -t chain < <("$PY" scripts/ablation_args.py "$d" "$v" chain)
+    mapfile -t chain2 < <("$PY" scripts/ablation_args.py "$d" "$v" chain2)
     b=$wd${chain[0]:+/base}
     [ -d "$b/model" ] || "$PY" train.py --data-root "$ROOT" --workdir "$b" --no-progress \
         "${base[@]}" 2>&1 | tee "$OUT/retrained_${v}_${d}${chain[0]:+_base}_train.log"
@@ -36,7 +38,13 @@ for d in ${DATASETS:-sdd univ}; do
       [ -d "$wd/model" ] || "$PY" train.py --data-root "$ROOT" --workdir "$wd" --no-progress \
           --init-from "$b/model" "${chain[@]}" 2>&1 | tee "$OUT/retrained_${v}_${d}_train.log"
     fi
-    evaluate_to "$d" "$wd/model" "$OUT/retrained_${v}_$d" --set "$off"
-    evaluate_to "$d" "$wd/model" "$OUT/retrained_${v}_${d}_val" --split val --set "$off"
+    final=$wd
+    if [[ -n ${chain2[0]:-} ]]; then
+      final=$wd/again
+      [ -d "$final/model" ] || "$PY" train.py --data-root "$ROOT" --workdir "$final" --no-progress \
+          --init-from "$wd/model" "${chain2[@]}" 2>&1 | tee "$OUT/retrained_${v}_${d}_again_train.log"
+    fi
+    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_$d" --set "$off"
+    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_${d}_val" --split val --set "$off"
   done
 done

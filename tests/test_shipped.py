@@ -99,3 +99,26 @@ def test_damaged_checkpoint_is_refused(tmp_path):
     assert str(dst) in msg and "is damaged" in msg, msg
     assert "['params']" in msg or "['banks']" in msg, msg          # names the array
     load_checkpoint(src)                                         # the original still loads
+
+
+@pytest.mark.slow
+def test_retrained_rows_of_a_two_run_model_repeat_both_chain_runs():
+    """scripts/ablation_args.py: where the shipped model went through the chain stage twice
+    (SDD), a retrained Table VI row runs the first run's settings, then the shipped ones on
+    top; a one-run model (hotel) gets no second run, and no_inclination no chain run at all."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("ablation_args", ROOT / "scripts" / "ablation_args.py")
+    ab = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ab)
+    shipped = ab.flat(ab.shipped("sdd"))
+
+    def pairs(argv):
+        return dict(a.split("=", 1) for a in argv[1::2])
+
+    first, second = pairs(ab.args("sdd", "no_dropout", "chain")), pairs(ab.args("sdd", "no_dropout", "chain2"))
+    for k, v in ab.TWO_RUNS["sdd"].items():
+        assert first[k] == repr(v) and second[k] == repr(shipped[k]) != first[k]
+    assert {k: v for k, v in first.items() if k not in ab.TWO_RUNS["sdd"]} == \
+        {k: v for k, v in second.items() if k not in ab.TWO_RUNS["sdd"]}
+    assert second["intent.use_dropout"] == "False"
+    assert ab.args("hotel", "no_dropout", "chain2") == [] == ab.args("sdd", "no_inclination", "chain2")
