@@ -18,7 +18,7 @@ One JSON line per run goes to stdout and to --out.
       --data-root ../shared/data --out results/selection/zara1_long.jsonl
   # each variant with the inclination p and with uniform weights, under the same keys:
   python experiments/selection_study.py --checkpoint checkpoints/sdd --data-root ../shared/data \\
-      --variants 0 4 8 --also-uniform --eval-seeds 1234 1 2 3 --out results/selection/sdd_pu.jsonl
+      --variants 0 8 2 --also-uniform --eval-seeds 1234 1 2 3 --out results/selection/sdd_cand_nll_cover_st_whole_pu.jsonl
 """
 import argparse
 import json

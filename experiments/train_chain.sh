@@ -5,7 +5,8 @@
 # validation, then evaluated on validation at K = 20, 8, 2
 # beside the shipped model and the shipped model with uniform weights (the inclination off).
 # Raw output: results/chain/<dataset>_<variant>_{val.json,val.txt,train.log}; runs in runs/chain/
-# (resumable: re-run the same command).
+# (resumable: re-run the same command). EPOCHS sets the stage's epochs (6); INIT a model to
+# start from other than checkpoints/<dataset>.
 #   bash experiments/train_chain.sh [DATA_ROOT] [DATASET] [variants...]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
@@ -35,7 +36,8 @@ settings() {
     cand_nll_st_whole_lr10) echo "$(settings cand_nll_st_whole) train.chain_lr=0.01" ;;
     cand_nll_st_whole_h025) echo "$(settings cand_nll_st_whole) train.chain_bandwidth=0.25" ;;
     # run again from a model that has been through it already (more epochs, a fresh Adam state)
-    cand_nll_st_whole_more) settings cand_nll_st_whole ;;
+    # (INIT=MODEL starts it from another model than the shipped one)
+    cand_nll_st_whole_more|cand_nll_st_whole_more2) settings cand_nll_st_whole ;;
     # SDD's shipped variant again, its epochs kept by the validation likelihood
     # (train.chain_select='nll'), at the same and at three times the learning rate
     cand_nll_cover_st_whole_nllsel) echo "$(settings cand_nll_cover_st_whole) train.chain_select='nll'" ;;
@@ -65,6 +67,6 @@ for v in $VARIANTS; do
   sets=(--set train.chain_epochs=$EPOCHS --set train.eval_every=1 --set train.patience=3)
   for s in $(settings "$v"); do sets+=(--set "$s"); done
   [ -d "$wd/model" ] || "$PY" train.py --dataset "$D" --data-root "$ROOT" --workdir "$wd" \
-      --init-from "$D" --no-progress "${sets[@]}" 2>&1 | tee "results/chain/${D}_${v}_train.log"
+      --init-from "${INIT:-$D}" --no-progress "${sets[@]}" 2>&1 | tee "results/chain/${D}_${v}_train.log"
   evaluate_to "$D" "$wd" "results/chain/${D}_${v}_val" --split val --k 20 8 2
 done

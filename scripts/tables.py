@@ -833,7 +833,8 @@ def before_after_ablation_table():
 def p_uniform_table():
     """Each eq. 15-16 selection with the inclination p and with uniform weights on the same
     evaluation keys (experiments/selection_study.py --also-uniform),
-    results/selection/<d>_pu.jsonl: mean ± std of minFDE_20 over the keys and p's change
+    results/selection/<d>[_<model>]_pu.jsonl (<model>: the experiments/train_chain.sh variant
+    the file's checkpoint was made by): mean ± std of minFDE_20 over the keys and p's change
     against uniform (negative: p helps)."""
     files = sorted(Path("results/selection").glob("*_pu.jsonl"))
     if not files:
@@ -843,6 +844,7 @@ def p_uniform_table():
             "minFDE_20, uniform | p against uniform |", "|---|---:|---:|---:|---:|"]
     for f in files:
         groups, runs = {}, _jsonl(f)
+        made_by = f.name[:-len("_pu.jsonl")].partition("_")[2]
         for r in runs:
             if "eval_seed" not in r:
                 continue
@@ -853,8 +855,9 @@ def p_uniform_table():
             seeds = sorted({s for s, _ in g if (s, True) in g and (s, False) in g})
             p, u = [g[(s, True)] for s in seeds], [g[(s, False)] for s in seeds]
             ov = json.loads(key)
-            name = ", ".join(f"{k.split('.')[1]} {v}" for k, v in ov.items()) or "shipped"
-            rows.append(f"| {runs[0]['dataset']}, {name} | {len(seeds)} | "
+            name = ", ".join(f"{k.split('.')[1]} {v}" for k, v in ov.items()) or "k-means"
+            model_name = f" {made_by}" if made_by else ""
+            rows.append(f"| {runs[0]['dataset']}{model_name}, {name} | {len(seeds)} | "
                         f"{statistics.mean(p):.3f} ± {sd(p):.3f} | {statistics.mean(u):.3f} ± {sd(u):.3f} | "
                         f"{100 * (statistics.mean(p) / statistics.mean(u) - 1):+.2f} % |")
     return "\n".join(rows)
@@ -925,16 +928,17 @@ def cover_rank_table():
 
 
 def _chain_epoch(log: Path):
-    """The epoch a chain- or joint-stage training log kept (the best validation score; 0 = the
-    start)."""
+    """The epoch a chain- or joint-stage training log kept (the best validation score, whatever
+    `train.chain_select` made it; 0 = the start)."""
     if not log.exists():
         return None
     scores = {}
     for line in log.read_text().splitlines():
-        m = re.match(r"\[(?:chain|joint)\] epoch (\d+)(?:/\d+)?\s.*?"
-                     r"(?:val_intent_minFDE|val_score)=([0-9.]+)", line)
-        if m:
-            scores[int(m.group(1))] = float(m.group(2))
+        m = re.match(r"\[(?:chain|joint)\] epoch (\d+)(?:/\d+)?\s", line)
+        # val_score where the line has it (older logs' epoch 0 lines have minFDE only)
+        v = re.search(r"val_score=([0-9.]+)", line) or re.search(r"val_intent_minFDE=([0-9.]+)", line)
+        if m and v:
+            scores[int(m.group(1))] = float(v.group(1))
     return min(scores, key=lambda e: (scores[e], e)) if scores else None
 
 
