@@ -42,6 +42,7 @@ settings() {
     # (train.chain_select='nll'), at the same and at three times the learning rate
     cand_nll_cover_st_whole_nllsel) echo "$(settings cand_nll_cover_st_whole) train.chain_select='nll'" ;;
     cand_nll_cover_st_whole_nllsel_lr3) echo "$(settings cand_nll_cover_st_whole_nllsel) train.chain_lr=0.003" ;;
+    cand_nll_st_whole_nllsel_lr3) echo "$(settings cand_nll_st_whole) train.chain_select='nll' train.chain_lr=0.003" ;;
     cand_nll_cover_st_whole) echo "$(settings cand_nll_st_whole) train.chain_weights=(1.0,0.0,0.0,1.0)" ;;
     cand_cover_st) echo "model.addresser='scaled' model.candidate_hidden=(64,64) train.chain_weights=(0.0,0.0,0.0,1.0) train.chain_holdout='scene_time'" ;;
     nll_slow) echo "model.addresser='scaled' train.chain_weights=(1.0,0.0,0.0) train.chain_lr=0.0001" ;;
