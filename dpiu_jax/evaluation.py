@@ -139,13 +139,19 @@ def calibration(cfg: Config, params, banks, samples, bandwidths) -> dict:
             "oracle_candidates": oracle / n, "candidates": count / n}
 
 
+def fitted_width(grid: dict) -> float:
+    """The kernel width of a `calibration` grid at which uniform weights score best: the one
+    width both weightings are compared at."""
+    return float(grid["bandwidths"][int(np.argmin(grid["nll_uniform"]))])
+
+
 def calibration_record(cfg: Config, params, banks, samples, val_samples) -> dict:
     """`calibration` at the one width that fits uniform weights best on `val_samples` (the same
     width for both weightings, never fitted on the split reported): the JSON fields
     nll_inclination, nll_uniform (nats per agent), nll_bandwidth (world units),
     oracle_candidates (world units) and candidates."""
     grid = calibration(cfg, params, banks, val_samples, bandwidth_grid(val_samples))
-    h = float(grid["bandwidths"][int(np.argmin(grid["nll_uniform"]))])
+    h = fitted_width(grid)
     out = grid if samples is val_samples else calibration(cfg, params, banks, samples, [h])
     i = int(np.argmin(np.abs(out["bandwidths"] - h)))
     return {"nll_inclination": float(out["nll_inclination"][i]),

@@ -586,14 +586,15 @@ class Trainer:
             return val
         params = {"ae": self.run["ae_best"], "addr": self.run["addr"].params}
         h = self.meta.get("chain_nll_width")
-        if h is None:
-            grid = evaluation.calibration(self.cfg, params, self._chain_banks, self.val,
-                                          evaluation.bandwidth_grid(self.val))
-            h = float(grid["bandwidths"][int(np.argmin(grid["nll_uniform"]))])
-            self.meta["chain_nll_width"] = h
-        out = evaluation.calibration(self.cfg, params, self._chain_banks, self.val, [h])
-        nll = float(out["nll_inclination"][0])
-        return {**val, "val_nll": nll, "val_nll_uniform": float(out["nll_uniform"][0]),
+        if h is None:                       # the stage's start: fit the width on the grid
+            out = evaluation.calibration(self.cfg, params, self._chain_banks, self.val,
+                                         evaluation.bandwidth_grid(self.val))
+            h = self.meta["chain_nll_width"] = evaluation.fitted_width(out)
+        else:
+            out = evaluation.calibration(self.cfg, params, self._chain_banks, self.val, [h])
+        i = int(np.argmin(np.abs(out["bandwidths"] - h)))
+        nll = float(out["nll_inclination"][i])
+        return {**val, "val_nll": nll, "val_nll_uniform": float(out["nll_uniform"][i]),
                 "val_score": nll}
 
     def stage_joint(self):
