@@ -81,6 +81,10 @@ class ModelConfig:
       candidate_hidden: hidden sizes of the addresser's candidate head, an MLP over the query
         and each decoded coarse intention added to the inclination's logits (() = none).
       noise_dim, gen_hidden, dest_embed, disc_hidden: the cGAN (eq. 22-26).
+      kinematic_weight: w in [0, 1]; each predicted trajectory is (1 - w) x the generator's
+        plus w x the constant-acceleration path from the last observed velocity to its
+        intention (`model.kinematic_path`); 0 = the generator alone (the paper). The
+        endpoints, hence FDE, do not change.
       two_stage: the residual second decoding stage of MemoNet's intent decoder.
       nbr_fraction: the social encoder runs its trajectory encoder on at
         most ceil(nbr_fraction x B x N) valid neighbours of a batch, packed (a batch with more
@@ -101,9 +105,14 @@ class ModelConfig:
     gen_hidden: int = 64
     dest_embed: int = 16
     disc_hidden: int = 64
+    kinematic_weight: float = 0.0
     two_stage: bool = True
     nbr_fraction: float = 0.0
     pair_fraction: float = 0.0
+
+    def __post_init__(self):
+        if not 0.0 <= self.kinematic_weight <= 1.0:
+            raise ValueError(f"model.kinematic_weight must lie in [0, 1], not {self.kinematic_weight!r}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -181,6 +181,16 @@ def generate(params: dict, f_past: jax.Array, intentions: jax.Array, key: jax.Ar
     return modules(cfg).gen.apply(params["gen"], fp, intentions, z)
 
 
+def kinematic_path(past: jax.Array, intentions: jax.Array, t_pred: int) -> jax.Array:
+    """The constant-acceleration path that leaves the last observed point with the velocity
+    of the last observed step v and reaches each intention y at the last step:
+    x(t) = v t + (y - v T) (t / T)^2, t = 1..T. past [B, T_obs, 2] (relative to the last
+    observed point), intentions [B, K, 2] -> [B, K, T_pred, 2], the same frame."""
+    v = (past[:, -1] - past[:, -2])[:, None, None]                       # [B, 1, 1, 2]
+    t = jnp.arange(1, t_pred + 1, dtype=past.dtype)[:, None]              # [T, 1]
+    return v * t + (intentions[:, :, None] - v * t_pred) * (t / t_pred) ** 2
+
+
 def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Config,
             k: int) -> Prediction:
     """The whole inference pipeline for a batch: K trajectories with probabilities."""
@@ -189,6 +199,9 @@ def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Confi
     k_int, k_gen = jax.random.split(key)
     ints, probs = intent.predict_intentions(coarse, scores, k_int, chain_config(cfg), k)
     traj = generate(params, feats[0], ints, k_gen, cfg)
+    w = cfg.model.kinematic_weight
+    if w:   # ModelConfig.kinematic_weight
+        traj = (1 - w) * traj + w * kinematic_path(inputs.past, ints, cfg.data.t_pred)
     frame = output_frame(frame, cfg)
     return Prediction(to_world(traj, frame), to_world(ints, frame), probs)
 
@@ -227,4 +240,4 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
            "prepare_banks", "address", "score_rows", "coarse_intentions", "chain_config",
-           "generate", "predict", "candidates", "output_frame", "intention_points", "discriminate", "cosine"]
+           "generate", "kinematic_path", "predict", "candidates", "output_frame", "intention_points", "discriminate", "cosine"]

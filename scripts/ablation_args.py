@@ -1,8 +1,10 @@
 """The train.py arguments of one retrained Table VI row (scripts/retrain_ablation.sh), one per line.
 
-    python scripts/ablation_args.py DATASET VARIANT base|chain|chain2|off
+    python scripts/ablation_args.py DATASET VARIANT base|chain|chain2|off|infer
 
-(`off`: the --set that switches the row's part off at inference.)
+(`off`: the --set that switches the row's part off at inference; `infer`: the --set of the
+shipped model's inference-only setting that a retrained model is evaluated with, like it:
+`model.kinematic_weight`, which scripts/export_banks.py wrote into the shipped models.)
 
 A shipped model with a chain stage was made in two runs: its stages before "chain" with the
 dataset's config, then the chain stage `--init-from` that model with the settings of
@@ -63,6 +65,8 @@ def args(dataset: str, variant: str, step: str) -> list[str]:
         raise SystemExit(f"unknown variant {variant!r}; one of {', '.join(OFF)}")
     if step == "off":
         return [f"{OFF[variant]}=False"]
+    if step == "infer":
+        return [f"model.kinematic_weight={shipped(dataset).model.kinematic_weight!r}"]
     ship, own = flat(shipped(dataset)), flat(configs.load(dataset))
     off = {} if variant == "no_multiscale" else {OFF[variant]: False}   # one window: moot
     if step in ("chain", "chain2"):
@@ -73,7 +77,7 @@ def args(dataset: str, variant: str, step: str) -> list[str]:
         first = TWO_RUNS.get(dataset, {}) if step == "chain" else {}
         return sets({**{k: ship[k] for k in CHAIN}, **first, "train.init_stage": "chain", **off})
     if step != "base":
-        raise SystemExit(f"step must be base, chain or chain2, not {step!r}")
+        raise SystemExit(f"step must be base, chain, chain2, off or infer, not {step!r}")
     base = {**{k: v for k, v in ship.items() if k in own and v != own[k]},
             **{k: own[k] for k in CHAIN}, **off}
     if variant == "no_inclination":

@@ -1,7 +1,8 @@
 """Re-export a trained model with other settings that need no retraining: the memory banks of
 other `memory.export_*` settings (`MemoryConfig.export_augment`, `export_capacity`) and the
 inference settings `intent.*` (eq. 12-21), and the storage format of the banks
-(`memory.store_dtype`, e.g. 'int8'). The networks are copied unchanged; where the
+(`memory.store_dtype`, e.g. 'int8'), and the trajectories' kinematic weight
+(`model.kinematic_weight`). The networks are copied unchanged; where the
 memory settings change, the banks are rebuilt from the training samples by
 `train.loop.export_banks`, the function `Trainer.export` uses, otherwise they are copied too.
 
@@ -13,6 +14,8 @@ memory settings change, the banks are rebuilt from the training samples by
   python scripts/export_banks.py --checkpoint checkpoints/zara1 --in-place \\
       --set "intent.selection='facility'" --set intent.temperature=2.0   # metadata only
 """
+# settings of inference alone, which --in-place writes into the metadata
+INFERENCE = ("intent.", "model.kinematic_weight")
 import argparse
 import sys
 from pathlib import Path
@@ -24,12 +27,14 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True)
     ap.add_argument("--data-root")
-    ap.add_argument("--set", action="append", default=[], metavar="memory.export_*|memory.store_dtype|intent.*=VALUE")
+    ap.add_argument("--set", action="append", default=[],
+                    metavar="memory.export_*|memory.store_dtype|intent.*|model.kinematic_weight=VALUE")
     ap.add_argument("--dataset", help="take the memory.export_* and intent settings from "
                                       "configs/<dataset>.py")
     ap.add_argument("--out", help="workdir to write <out>/model into (must not hold one)")
     ap.add_argument("--in-place", action="store_true",
-                    help="only intent.* settings: rewrite the checkpoint's metadata, arrays untouched")
+                    help="only intent.* and model.kinematic_weight: rewrite the checkpoint's "
+                         "metadata, arrays untouched")
     args = ap.parse_args()
     from dpiu_jax.cli import clear_errors
     with clear_errors():
@@ -41,29 +46,31 @@ def main():
 
         overrides = config_lib.parse_overrides(args.set)
         for k in overrides:
-            if not k.startswith(("memory.export_", "memory.store_dtype", "intent.")):
-                raise ValueError(f"--set {k}: only memory.export_*, memory.store_dtype and "
-                                 "intent.* settings can change without retraining")
+            if not k.startswith(("memory.export_", "memory.store_dtype") + INFERENCE):
+                raise ValueError(f"--set {k}: only memory.export_*, memory.store_dtype, intent.* "
+                                 "and model.kinematic_weight can change without retraining")
         if args.dataset:
             from dpiu_jax import configs
             ref = configs.load(args.dataset)
             overrides.update({"memory.export_augment": ref.memory.export_augment,
                               "memory.export_capacity": ref.memory.export_capacity,
                               "memory.store_dtype": ref.memory.store_dtype,
-                              "intent": ref.intent})
+                              "intent": ref.intent,
+                              "model.kinematic_weight": ref.model.kinematic_weight})
         if args.in_place:
-            if any(not k.startswith("intent.") for k in overrides) or args.dataset:
-                raise ValueError("--in-place changes intent.* settings only (given with --set)")
+            if any(not k.startswith(INFERENCE) for k in overrides) or args.dataset:
+                raise ValueError("--in-place changes intent.* and model.kinematic_weight only "
+                                 "(given with --set)")
             meta = checkpoint.read_model_meta(args.checkpoint)
             cfg = config_lib.replace(config_lib.from_dict(meta["config"]), **overrides)
             meta = dict(meta, config=config_lib.to_dict(cfg))
             meta.pop(checkpoint.CHECKSUMS, None)
             checkpoint.rewrite_model_meta(args.checkpoint, meta)
-            print(f"[export] {args.checkpoint}: intent settings rewritten in place: "
+            print(f"[export] {args.checkpoint}: inference settings rewritten in place: "
                   + ", ".join(sorted(overrides)))
             return 0
         if not args.out:
-            raise ValueError("--out is required (or --in-place for intent.* settings)")
+            raise ValueError("--out is required (or --in-place for inference settings)")
         if checkpoint.model_dir_for_write(args.out).exists():
             raise FileExistsError(f"{checkpoint.model_dir_for_write(args.out)} exists; "
                                   "choose a new --out")

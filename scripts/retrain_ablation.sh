@@ -11,8 +11,8 @@
 # where D ships a chain stage, no_multiscale and no_dropout run it on top (a second run,
 # runs/ablation/D_V on runs/ablation/D_V/base; where D's went through it twice, SDD's, a
 # third, runs/ablation/D_V/again on runs/ablation/D_V). Each is evaluated with the part off at K = 20
-# on the test split and on validation, beside the shipped model on validation, whole and with
-# the part switched off at inference (the test split's are scripts/paper_tables.sh's).
+# on the test split and on validation (with the shipped model's model.kinematic_weight), beside
+# the shipped model on validation, whole and with the part switched off at inference (the test split's are scripts/paper_tables.sh's).
 # Raw output: results/paper/retrained_<variant>_<D>{,_val}.{json,txt}, the training logs
 # results/paper/retrained_<variant>_<D>{,_base}_train.log, results/paper/ablation_{full,<variant>}_<D>_val.*;
 # models in runs/ablation/ (resumable: re-run the same command).
@@ -26,6 +26,7 @@ for d in ${DATASETS:-sdd univ}; do
   evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_full_${d}_val" --split val
   for v in ${VARIANTS:-no_multiscale no_inclination no_dropout}; do
     off=$("$PY" scripts/ablation_args.py "$d" "$v" off)
+    infer=$("$PY" scripts/ablation_args.py "$d" "$v" infer)
     evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_${v}_${d}_val" --split val --set "$off"
     wd=runs/ablation/${d}_$v
     mapfile -t base < <("$PY" scripts/ablation_args.py "$d" "$v" base)
@@ -44,7 +45,7 @@ for d in ${DATASETS:-sdd univ}; do
       [ -d "$final/model" ] || "$PY" train.py --data-root "$ROOT" --workdir "$final" --no-progress \
           --init-from "$wd/model" "${chain2[@]}" 2>&1 | tee "$OUT/retrained_${v}_${d}_again_train.log"
     fi
-    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_$d" --set "$off"
-    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_${d}_val" --split val --set "$off"
+    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_$d" --set "$off" --set "$infer"
+    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_${d}_val" --split val --set "$off" --set "$infer"
   done
 done

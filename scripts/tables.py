@@ -311,6 +311,28 @@ def tune_table():
         rows.append(f"| {d} | " + " | ".join(cells) + f" | {ship} |")
     return "\n".join(rows) if len(rows) > 2 else "(not generated yet: run experiments/tune_inference.sh)"
 
+KINEMATIC = ("0.0", "0.25", "0.5", "0.75", "1.0")
+
+
+def kinematic_table():
+    """Validation ADE (each benchmark's: minADE_20, SDD ADE_at_minFDE_20) of the shipped models
+    with their trajectories averaged with the constant-acceleration path at weight w
+    (experiments/kinematic_sweep.sh, results/explore/kinematic/<d>_w<w>.json), and the weight
+    each config ships (configs/, `model.kinematic_weight`)."""
+    from dpiu_jax import configs
+    rows = ["| dataset | " + " | ".join(f"w = {w}" for w in KINEMATIC) + " | shipped w |",
+            "|---|" + "---:|" * len(KINEMATIC) + "---:|"]
+    for d in DATASETS:
+        got = {w: load(f"explore/kinematic/*_w{w}.json").get(d) for w in KINEMATIC}
+        if got["0.0"] is None:
+            continue
+        base = headline(got["0.0"])[0]
+        cells = [f"{headline(r)[0]:.4f}" + ("" if w == "0.0" else f" ({100 * (headline(r)[0] / base - 1):+.1f}%)")
+                 if r else "-" for w, r in got.items()]
+        rows.append(f"| {d} | " + " | ".join(cells) + f" | {configs.load(d).model.kinematic_weight:g} |")
+    return "\n".join(rows) if len(rows) > 2 else "(not generated yet: run experiments/kinematic_sweep.sh)"
+
+
 SELECTION = [({}, "paper: k-means (eq. 15-16)"), ({"intent.selection_restarts": 8}, "k-means, 8 restarts"),
              ({"intent.selection": "kmedians"}, "k-medians"),
              ({"intent.selection": "kmedians", "intent.selection_restarts": 8}, "k-medians, 8 restarts"),
@@ -994,7 +1016,7 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_ta
           "soft_argmax_first": soft_argmax_first_table, "cover_rank": cover_rank_table,
           "p_uniform": p_uniform_table, "before_after_val": before_after_val_table,
           "before_after_k": before_after_k_table, "before_after_ablation": before_after_ablation_table,
-          "chain": chain_table}
+          "chain": chain_table, "kinematic": kinematic_table}
 
 
 def doc_files():

@@ -106,6 +106,57 @@ def test_output_frame_applies_the_speed_scale_once_more_only_under_memonet_outpu
                                o + 0.8 * (ref - o), rtol=1e-5, atol=1e-6)
 
 
+def test_kinematic_path_by_hand_and_against_a_solved_quadratic():
+    """x(t) = v t + (y - v T)(t/T)^2: by hand for T = 2, and for T = 12 the quadratic through
+    x(0) = 0 with x'(0) = v and x(T) = y, solved as a linear system in numpy."""
+    past = jnp.asarray([[[-3.0, 1.0], [-1.0, 0.0], [0.0, 0.0]]])            # v = (1, 0)
+    got = np.asarray(model.kinematic_path(past, jnp.asarray([[[4.0, 2.0]]]), 2))
+    np.testing.assert_allclose(got, [[[[1.5, 0.5], [4.0, 2.0]]]])
+    rng = np.random.default_rng(3)
+    past = rng.normal(size=(4, 8, 2)).astype(np.float32)
+    past -= past[:, -1:]
+    ints = rng.normal(size=(4, 5, 2)).astype(np.float32) * 5
+    got = np.asarray(model.kinematic_path(jnp.asarray(past), jnp.asarray(ints), 12))
+    v = past[:, -1] - past[:, -2]
+    for b in range(4):
+        for k in range(5):
+            # x(t) = c1 t + c2 t^2 per axis: x'(0) = c1 = v, x(12) = 12 c1 + 144 c2 = y
+            coef = np.linalg.solve([[1.0, 0.0], [12.0, 144.0]], np.stack([v[b], ints[b, k]]))
+            t = np.arange(1, 13)[:, None]
+            np.testing.assert_allclose(got[b, k], t * coef[0] + t ** 2 * coef[1], rtol=1e-5, atol=1e-5)
+
+
+def test_kinematic_weight_mixes_the_generator_with_the_world_kinematic_path():
+    """model.kinematic_weight w: w = 0 gives the generator's floats, w = 1 the constant-
+    acceleration path computed in world coordinates from the observed velocity (rotation and
+    speed scale on), w = 0.5 their midpoint; intentions and probabilities never move."""
+    base = config_lib.replace(tiny_config(), **{"data.rotate": True,
+                                                "data.scale": config_lib.ScaleConfig("constant", 0.0, 0.8)})
+    params = model.init_params(jax.random.key(0), base)
+    banks = _random_banks(base, jax.random.key(1))
+    b = random_batch(np.random.default_rng(0), n=base.data.max_neighbors)
+    def run(w):
+        cfg = base if w is None else config_lib.replace(base, **{"model.kinematic_weight": w})
+        return model.predict(params, banks, b, jax.random.key(5), cfg, 3)
+
+    ref, zero, one, half = run(None), run(0.0), run(1.0), run(0.5)
+    for x, y in zip(ref, zero):
+        np.testing.assert_array_equal(x, y)
+    obs, ints = np.asarray(b.obs), np.asarray(ref.intentions)
+    v, o = obs[:, -1] - obs[:, -2], obs[:, -1]
+    t = np.arange(1, base.data.t_pred + 1)[:, None] / base.data.t_pred
+    want = (o[:, None, None] + v[:, None, None] * t * base.data.t_pred
+            + (ints - o[:, None] - v[:, None] * base.data.t_pred)[:, :, None] * t ** 2)
+    np.testing.assert_allclose(np.asarray(one.traj), want, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(half.traj), 0.5 * (np.asarray(ref.traj) + want),
+                               rtol=1e-4, atol=1e-4)
+    for p in (one, half):
+        np.testing.assert_array_equal(p.intentions, ref.intentions)
+        np.testing.assert_array_equal(p.probs, ref.probs)
+    with pytest.raises(ValueError, match="kinematic_weight"):
+        config_lib.replace(base, **{"model.kinematic_weight": 1.5})
+
+
 def test_invalid_bank_items_are_never_retrieved():
     cfg = tiny_config()
     params = model.init_params(jax.random.key(0), cfg)

@@ -143,11 +143,13 @@ def test_cli_baseline_json(tmp_path):
 
 @pytest.mark.slow
 def test_reexport_with_intent_settings_copies_networks_and_banks(trained, tmp_path):
-    """scripts/export_banks.py with only intent.* overrides: every array is copied bit for bit,
-    only the recorded inference settings change; a training setting is refused clearly."""
+    """scripts/export_banks.py with only inference overrides (intent.*, model.kinematic_weight):
+    every array is copied bit for bit, only the recorded inference settings change; a training
+    setting is refused clearly."""
     out = tmp_path / "re"
     r = _run("scripts/export_banks.py", "--checkpoint", str(trained), "--out", str(out),
-             "--set", "intent.omega=(8.0, 7.0, 6.0)", "--set", "intent.kmeans_iters=3")
+             "--set", "intent.omega=(8.0, 7.0, 6.0)", "--set", "intent.kmeans_iters=3",
+             "--set", "model.kinematic_weight=0.5")
     assert r.returncode == 0, r.stderr
     assert "banks unchanged" in r.stdout and "kmeans_iters, omega" in r.stdout
     cfg, params, banks, _ = evaluation.load_checkpoint(trained)
@@ -155,7 +157,9 @@ def test_reexport_with_intent_settings_copies_networks_and_banks(trained, tmp_pa
     for x, y in zip(_leaves((params, banks)), _leaves((p2, b2))):
         np.testing.assert_array_equal(x, y)
     assert cfg2.intent.omega == (8.0, 7.0, 6.0) and cfg2.intent.kmeans_iters == 3
-    assert (cfg2.model, cfg2.memory, cfg2.train, cfg2.data) == (cfg.model, cfg.memory, cfg.train, cfg.data)
+    assert cfg2.model.kinematic_weight == 0.5
+    assert ((config_lib.replace(cfg2.model, kinematic_weight=cfg.model.kinematic_weight), cfg2.memory,
+             cfg2.train, cfg2.data) == (cfg.model, cfg.memory, cfg.train, cfg.data))
     r = _run("scripts/export_banks.py", "--checkpoint", str(trained), "--out", str(tmp_path / "x"),
              "--set", "train.seed=3")
     assert r.returncode == 2 and "without retraining" in r.stderr and "Traceback" not in r.stderr
