@@ -30,6 +30,10 @@ UCY_INTENT = dict(omega=(8.0, 7.0, 6.0), num_retrieved=(120, 180, 240), prefilte
 # zara1 by 1.8 % (2.4 % over three more evaluation keys) and of zara2 by 1.3 %.
 ZARA_INTENT = dict(UCY_INTENT, selection="facility", temperature=2.0)
 INTENT = {"univ": UCY_INTENT, "zara1": ZARA_INTENT, "zara2": ZARA_INTENT}
+# Each trajectory is (1 - w) x the generator's + w x the constant-acceleration path from the
+# last observed velocity to its intention (ModelConfig.kinematic_weight), w chosen per split on
+# validation among 0.25-1 (experiments/kinematic_sweep.sh): minADE_20 -2.0 to -6.0 %.
+KINEMATIC = {"eth": 0.75, "hotel": 0.75, "univ": 0.5, "zara1": 0.5, "zara2": 0.5}
 # Below K = 20 ETH-UCY and SDD keep the K intentions that cover the p-weighted candidates best
 # instead of the K most probable (experiments/cover_rank.sh, docs/experiments.md): validation
 # minFDE_8 falls by 6-13 % and minFDE_2 by 4-11 % on these six splits (ApolloScape loses at
@@ -51,7 +55,7 @@ def eth_ucy_config(scene: str) -> Config:
         name=scene,
         data=DataConfig(dataset=scene, t_obs=8, t_pred=12, max_neighbors=8, augment_rotate=False,
                         **SCENE[scene]),
-        model=ModelConfig(),
+        model=ModelConfig(kinematic_weight=KINEMATIC[scene]),
         memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768, **EXPORT.get(scene, {})),
         intent=IntentConfig(**{**dict(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
                                       kde_bandwidth=0.3, literal_bandwidth=0.05,

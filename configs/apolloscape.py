@@ -9,7 +9,9 @@ def get_config():
     return Config(
         name="apolloscape",
         data=DataConfig(dataset="apolloscape", t_obs=6, t_pred=6, max_neighbors=8),
-        model=ModelConfig(windows=(6, 5, 3)),
+        # trajectories 3/4 the constant-acceleration path to each intention, 1/4 the
+        # generator's: validation minADE_20 -13.8 % (results/explore/kinematic/)
+        model=ModelConfig(windows=(6, 5, 3), kinematic_weight=0.75),
         memory=MemoryConfig(theta_his=1.0, theta_des=1.0, capacity=8192),
         intent=IntentConfig(num_retrieved=(240, 300, 360), prefilter=(300, 375, 450),
                             kde_bandwidth=1.0, literal_bandwidth=0.05,

@@ -35,7 +35,9 @@ def get_config():
                         scale=ScaleConfig("constant", 0.0, 20.0)),
         # 12 % of SDD's neighbour slots hold a neighbour: encode at most a quarter of them;
         # 7 % of its node pairs are valid (8.4 % at most in a batch of 256): edge MLP on an eighth
-        model=ModelConfig(nbr_fraction=0.25, pair_fraction=0.125),
+        # trajectories half the generator's, half the constant-acceleration path to each
+        # intention: validation ADE_at_minFDE_20 -2.1 % (results/explore/kinematic/)
+        model=ModelConfig(nbr_fraction=0.25, pair_fraction=0.125, kinematic_weight=0.5),
         memory=MemoryConfig(theta_his=0.05, theta_des=0.05, capacity=16384,
                             export_augment=("mirror",), export_capacity=32768),
         # L^r = 60/90/120 of a prefilter of 100/120/150 (half the paper's 120/180/240, so half

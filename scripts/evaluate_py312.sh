@@ -8,5 +8,5 @@ PY=${PY:-.venv312/bin/python}
 source "$(dirname "$0")/_common.sh"
 mkdir -p results/models_py312
 for d in ${DATASETS:-eth hotel univ zara1 zara2 sdd apolloscape}; do
-  evaluate_to "$d" "checkpoints/$d" "results/models_py312/$d"
+  evaluate_to "$d" "checkpoints/$d" "results/models_py312/$d" --no-calibration
 done

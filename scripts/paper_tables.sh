@@ -6,7 +6,8 @@
 #               KSETS="sdd eth ..." adds other datasets),
 #   Table VI  - ablations (multiscale, inclination, coarse-intention dropout; the KDE prior on
 #               the PRIOR list only: at K = 20 it can only re-order the intentions),
-#   mean ± std over 3 evaluation keys for the headline numbers.
+#   mean ± std over 3 evaluation keys for the headline numbers
+#   (those two without the calibration, which their tables do not use).
 # The "full" row of Table VI is results/models/<d>.json (scripts/evaluate_all.sh, the same command).
 #   ABLATE="sdd eth hotel univ zara1 zara2" SEEDS="sdd eth hotel univ zara1 zara2 apolloscape" bash scripts/paper_tables.sh [DATA_ROOT]
 set -euo pipefail
@@ -46,12 +47,12 @@ for d in $ABLATE; do
   [[ " $PRIOR " == *" $d "* ]] && vs="$vs no_prior"
   for v in $vs; do
     # shellcheck disable=SC2086
-    evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_${v}_$d" ${VARIANT[$v]}
+    evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_${v}_$d" ${VARIANT[$v]} --no-calibration
   done
 done
 for d in $SEEDS; do
   for s in 1 2 3; do
-    evaluate_to "$d" "checkpoints/$d" "$OUT/seed_${s}_$d" --seed "$s"
+    evaluate_to "$d" "checkpoints/$d" "$OUT/seed_${s}_$d" --seed "$s" --no-calibration
   done
 done
 "$PY" scripts/tables.py > "$OUT/tables.md"

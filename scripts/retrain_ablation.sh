@@ -16,6 +16,8 @@
 # Raw output: results/paper/retrained_<variant>_<D>{,_val}.{json,txt}, the training logs
 # results/paper/retrained_<variant>_<D>{,_base}_train.log, results/paper/ablation_{full,<variant>}_<D>_val.*;
 # models in runs/ablation/ (resumable: re-run the same command).
+# SKIP_VAL=1 re-runs only the test evaluations (the validation columns are minFDE_20, which an
+# inference setting of the trajectories alone, such as model.kinematic_weight, leaves unchanged).
 #   DATASETS="sdd univ" VARIANTS="no_multiscale no_inclination no_dropout" bash scripts/retrain_ablation.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
@@ -23,11 +25,12 @@ source "$(dirname "$0")/_common.sh"
 OUT=results/paper
 mkdir -p "$OUT" runs/ablation
 for d in ${DATASETS:-sdd univ}; do
-  evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_full_${d}_val" --split val
+  [[ -n ${SKIP_VAL:-} ]] || evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_full_${d}_val" --split val --no-calibration
   for v in ${VARIANTS:-no_multiscale no_inclination no_dropout}; do
     off=$("$PY" scripts/ablation_args.py "$d" "$v" off)
     infer=$("$PY" scripts/ablation_args.py "$d" "$v" infer)
-    evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_${v}_${d}_val" --split val --set "$off"
+    [[ -n ${SKIP_VAL:-} ]] || evaluate_to "$d" "checkpoints/$d" "$OUT/ablation_${v}_${d}_val" \
+        --split val --set "$off" --no-calibration
     wd=runs/ablation/${d}_$v
     mapfile -t base < <("$PY" scripts/ablation_args.py "$d" "$v" base)
     mapfile -t chain < <("$PY" scripts/ablation_args.py "$d" "$v" chain)
@@ -45,7 +48,9 @@ for d in ${DATASETS:-sdd univ}; do
       [ -d "$final/model" ] || "$PY" train.py --data-root "$ROOT" --workdir "$final" --no-progress \
           --init-from "$wd/model" "${chain2[@]}" 2>&1 | tee "$OUT/retrained_${v}_${d}_again_train.log"
     fi
-    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_$d" --set "$off" --set "$infer"
-    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_${d}_val" --split val --set "$off" --set "$infer"
+    evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_$d" --set "$off" --set "$infer" \
+        --no-calibration
+    [[ -n ${SKIP_VAL:-} ]] || evaluate_to "$d" "$final/model" "$OUT/retrained_${v}_${d}_val" \
+        --split val --set "$off" --set "$infer" --no-calibration
   done
 done

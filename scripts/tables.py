@@ -333,6 +333,29 @@ def kinematic_table():
     return "\n".join(rows) if len(rows) > 2 else "(not generated yet: run experiments/kinematic_sweep.sh)"
 
 
+def kinematic_test_table():
+    """Test, K = 20: the shipped models with the generator's trajectories alone (w = 0,
+    results/explore/kinematic/test_w0/, a record of the change, chosen nothing) and with their
+    kinematic weight (results/models/)."""
+    before, after = load("explore/kinematic/test_w0/*.json"), load("models/*.json")
+    if not before:
+        return "(not generated yet: OUT=results/explore/kinematic/test_w0 SET=model.kinematic_weight=0.0 bash scripts/evaluate_all.sh)"
+    from dpiu_jax import configs
+    rows = ["| dataset | w | test ADE, generator alone | test ADE, shipped | change | FDE (both) |",
+            "|---|---:|---:|---:|---:|---:|"]
+    for d in DATASETS:
+        if d in before and d in after:
+            a, b = headline(before[d]), headline(after[d])
+            rows.append(f"| {d} | {configs.load(d).model.kinematic_weight:g} | {a[0]:.4f} | {b[0]:.4f} | "
+                        f"{100 * (b[0] / a[0] - 1):+.1f} % | {b[1]:.4f} |")
+    if all(d in before and d in after for d in ETH):
+        a = sum(headline(before[d])[0] for d in ETH) / 5
+        b = sum(headline(after[d])[0] for d in ETH) / 5
+        rows.append(f"| ETH-UCY average | | {a:.4f} | {b:.4f} | {100 * (b / a - 1):+.1f} % | "
+                    f"{sum(headline(after[d])[1] for d in ETH) / 5:.4f} |")
+    return "\n".join(rows)
+
+
 SELECTION = [({}, "paper: k-means (eq. 15-16)"), ({"intent.selection_restarts": 8}, "k-means, 8 restarts"),
              ({"intent.selection": "kmedians"}, "k-medians"),
              ({"intent.selection": "kmedians", "intent.selection_restarts": 8}, "k-medians, 8 restarts"),
@@ -1016,7 +1039,8 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_ta
           "soft_argmax_first": soft_argmax_first_table, "cover_rank": cover_rank_table,
           "p_uniform": p_uniform_table, "before_after_val": before_after_val_table,
           "before_after_k": before_after_k_table, "before_after_ablation": before_after_ablation_table,
-          "chain": chain_table, "kinematic": kinematic_table}
+          "chain": chain_table, "kinematic": kinematic_table,
+          "kinematic_test": kinematic_test_table}
 
 
 def doc_files():

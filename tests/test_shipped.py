@@ -3,6 +3,7 @@ a damaged copy is refused with one error naming the checkpoint and the array."""
 from __future__ import annotations
 
 import hashlib
+import json
 import shutil
 from pathlib import Path
 
@@ -122,3 +123,7 @@ def test_retrained_rows_of_a_two_run_model_repeat_both_chain_runs():
         {k: v for k, v in second.items() if k not in ab.TWO_RUNS["sdd"]}
     assert second["intent.use_dropout"] == "False"
     assert ab.args("hotel", "no_dropout", "chain2") == [] == ab.args("sdd", "no_inclination", "chain2")
+    # a retrained row is evaluated with the shipped model's kinematic weight (its metadata's)
+    meta_w = json.loads((ROOT / "checkpoints" / "sdd" / "1" / "meta" / "metadata").read_text())[
+        "config"]["model"]["kinematic_weight"]
+    assert ab.args("sdd", "no_dropout", "infer") == [f"model.kinematic_weight={meta_w!r}"]
