@@ -322,8 +322,9 @@ def kinematic_table():
     from dpiu_jax import configs
     rows = ["| dataset | " + " | ".join(f"w = {w}" for w in KINEMATIC) + " | shipped w |",
             "|---|" + "---:|" * len(KINEMATIC) + "---:|"]
+    runs = {w: load(f"explore/kinematic/*_w{w}.json") for w in KINEMATIC}
     for d in DATASETS:
-        got = {w: load(f"explore/kinematic/*_w{w}.json").get(d) for w in KINEMATIC}
+        got = {w: runs[w].get(d) for w in KINEMATIC}
         if got["0.0"] is None:
             continue
         base = headline(got["0.0"])[0]
