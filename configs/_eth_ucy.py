@@ -1,7 +1,7 @@
 """Shared ETH-UCY settings (meters). Paper §IV-B: θ = 0.02, L = 320/400/480; MemoNet's ETH
 speed-scale and rotation handling per scene (method-notes §1.2)."""
-from dpiu_jax.config import (Config, DataConfig, IntentConfig, MemoryConfig, ModelConfig,
-                             ScaleConfig, TrainConfig)
+from dpiu_jax.config import (ChainRun, Config, DataConfig, IntentConfig, MemoryConfig,
+                             ModelConfig, ScaleConfig, Stopping, TrainConfig)
 
 SCENE = {
     "eth": dict(rotate=True, scale=ScaleConfig("divide", 1.3, 1.2)),
@@ -13,10 +13,13 @@ SCENE = {
 
 # Bank of the exported model (MemoryConfig.export_augment), chosen per split on validation:
 # adopted where it lowers the validation minFDE_20 by more than 1 %
-# (results/explore/bank_augment_<scene>.jsonl).
+# (results/explore/bank_augment_<scene>.jsonl). Every model ships int8 banks (a float16 scale
+# per row, checkpoint.encode_banks) to stay under 10 MB; zara1's and zara2's reverse-augmented
+# banks keep an even 24,576 of their rows per scale, the lowest validation minFDE_20 of the
+# candidates within 10 MB (docs/results.md, the training records).
 EXPORT = {
-    "zara1": dict(export_augment=("reverse",), export_capacity=65536),
-    "zara2": dict(export_augment=("reverse",), export_capacity=65536),
+    "zara1": dict(export_augment=("reverse",), export_capacity=24576),
+    "zara2": dict(export_augment=("reverse",), export_capacity=24576),
     "univ": dict(export_augment=("mirror",)),
 }
 
@@ -40,28 +43,46 @@ KINEMATIC = {"eth": 0.75, "hotel": 0.75, "univ": 0.5, "zara1": 0.5, "zara2": 0.5
 # K = 14, 8 and 1 and keeps the paper's ranking).
 COVER_RANK_K = 19
 
-# MemoNet's ETH-UCY length (100 epochs), validated every 5 epochs, a stage stopping 25 epochs
-# after its best validation score; addresser stages at 1024 agents per step, learning rates x2.
-# The short schedule of the first shipped models: --set train.ae_epochs=12
-# --set train.addr_warm_epochs=1 --set train.addr_epochs=1 --set train.gan_epochs=3
-# --set train.eval_every=1 --set train.patience=0 --set train.addr_batch_size=0
-# --set train.addr_warm_lr=0.001 --set train.addr_lr=0.0001
+# MemoNet's ETH-UCY length (100 epochs), validated every 5 epochs on 1024 validation agents,
+# a stage stopping 25 epochs after its best validation score; addresser stages at 1024 agents
+# per step, learning rates x2.
 LONG_SCHEDULE = dict(ae_epochs=100, addr_warm_epochs=2, addr_epochs=100, gan_epochs=100,
-                     eval_every=5, patience=25, addr_warm_lr=2e-3, addr_lr=2e-4)
+                     stopping=Stopping(eval_every=5, patience=25, val_max=1024),
+                     addr_batch_size=1024, addr_warm_lr=2e-3, addr_lr=2e-4)
+# The short schedule (12 / 1 / 1 / 3 epochs, each validated): zara2's, whose long addresser
+# overfits (validation minFDE_20 +2.1 % against the short networks, docs/results.md).
+SHORT_SCHEDULE = dict(ae_epochs=12, addr_warm_epochs=1, addr_epochs=1, gan_epochs=3,
+                      stopping=Stopping(eval_every=1, patience=0, val_max=1024),
+                      addr_batch_size=0, addr_warm_lr=1e-3, addr_lr=1e-4)
+SCHEDULE = {"zara2": SHORT_SCHEDULE}
+
+# The chain stage (train.chain): the addressers, with a learned inverse temperature and a
+# candidate head over each decoded coarse intention, trained through the intent chain on the
+# true endpoint's likelihood, with the agents of the same scene and time held out of retrieval
+# and each epoch kept on the whole validation split (docs/experiments.md, training the chain):
+# validation minFDE_20 eth -3.8 %, hotel -1.2 %, zara2 -2.2 %. On univ and zara1 the stage kept
+# its starting epoch (no later epoch better on validation): they keep the cosine addresser.
+CHAIN = (ChainRun(epochs=6, lr=1e-3, weights=(1.0, 0.0, 0.0), select="minfde",
+                  stopping=Stopping(eval_every=1, patience=3, val_max=0)),)
+CHAINED = ("eth", "hotel", "zara2")
 
 
 def eth_ucy_config(scene: str) -> Config:
+    chained = scene in CHAINED
     return Config(
         name=scene,
         data=DataConfig(dataset=scene, t_obs=8, t_pred=12, max_neighbors=8, augment_rotate=False,
                         **SCENE[scene]),
-        model=ModelConfig(kinematic_weight=KINEMATIC[scene]),
-        memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768, **EXPORT.get(scene, {})),
+        model=ModelConfig(kinematic_weight=KINEMATIC[scene],
+                          **(dict(addresser="scaled", candidate_hidden=(64, 64)) if chained else {})),
+        memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768, store_dtype="int8",
+                            **EXPORT.get(scene, {})),
         intent=IntentConfig(**{**dict(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
                                       kde_bandwidth=0.3, literal_bandwidth=0.05,
                                       cover_rank_k=COVER_RANK_K),
                                **INTENT.get(scene, {})}),
-        train=TrainConfig(seed=1, batch_size=256, addr_batch_size=1024, lr_schedule="cosine",
+        train=TrainConfig(seed=1, batch_size=256, lr_schedule="cosine",
                           addr_label_thresh=1.0, dest_noise=0.05, ckpt_every_steps=200,
-                          **LONG_SCHEDULE),
+                          **SCHEDULE.get(scene, LONG_SCHEDULE),
+                          **(dict(chain=CHAIN, chain_holdout="scene_time") if chained else {})),
     )

@@ -223,57 +223,87 @@ class IntentConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class Stopping:
+    """How a validated stage keeps its best state and when it stops early.
+
+    Attributes:
+      eval_every: validate every this many epochs (and after the last).
+      patience: stop once this many epochs have passed since the best validation score
+        (0: always run every epoch). The best state is kept either way.
+      val_max: validate on at most this many validation samples, an evenly spaced fixed
+        subset (0: the whole split).
+    """
+    eval_every: int = 1
+    patience: int = 0
+    val_max: int = 1024
+
+
+@dataclasses.dataclass(frozen=True)
+class ChainRun:
+    """One run of the chain stage: the addressers (and the candidate head) trained through
+    the intent chain (`train.stages.chain_loss`) with every other network frozen, from the
+    best addressers so far, with a fresh Adam state.
+
+    Attributes:
+      epochs: its epochs.
+      lr: its Adam learning rate.
+      weights: (w_nll, w_int, w_best[, w_cover]), the weights of its terms: the endpoint
+        likelihood under the inclination, the soft-argmax intention's distance, the best of
+        the K_e intentions' distance and the expected nearest of K_e draws from the
+        inclination (`train.stages.chain_terms`; a missing w_cover is 0).
+      select: what the run keeps its best epoch by, on validation: "minfde" (the minFDE_K of
+        its K intentions, one evaluation key) or "nll" (the true endpoint's likelihood under
+        the inclination, `evaluation.calibration` at the one kernel width that fits uniform
+        weights best at the run's start: smooth, and free of the keys' noise).
+      stopping: its validation and early stopping; epoch 0 (the starting point) competes.
+    """
+    epochs: int = 6
+    lr: float = 1e-3
+    weights: tuple[float, ...] = (1.0, 0.0, 0.0)
+    select: str = "minfde"
+    stopping: Stopping = Stopping(eval_every=1, patience=3, val_max=0)
+
+
+@dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation of the four stages (method-notes §3).
+    """The training recipe: the stages in order (method-notes §3), each with its settings.
 
     Attributes:
       seed: root seed; every stream is derived from it.
       batch_size: agents per step.
-      ae_epochs, addr_warm_epochs, addr_epochs, gan_epochs: epochs per stage.
-      ae_lr, addr_warm_lr, addr_lr, gen_lr, disc_lr: Adam learning rates.
+      ae_epochs, addr_warm_epochs, addr_epochs, gan_epochs: epochs of the autoencoder, the
+        addresser's identity warm-up, the addresser and the cGAN stages.
+      ae_lr, addr_warm_lr, addr_lr, gen_lr, disc_lr: their Adam learning rates.
       lr_schedule: 'constant' (MemoNet) or 'cosine': the autoencoder and cGAN rates decay
         to 1/20 over their stage.
       clip: global gradient-norm clip.
       addr_label_thresh: distance of the addresser pseudo-label (SDD 80 px, ETH 1 m).
       dest_noise: std of the noise added to the GT endpoint that conditions the generator.
       adv_weight: weight of the adversarial term in the generator loss.
-      addr_batch_size: agents per step of the two addresser stages (0: batch_size). Larger
-        batches amortise W_m over the whole bank, which every addresser step embeds.
-      chain_epochs: epochs of the "chain" stage (0: not run): the addressers trained through
-        the intent chain (`train.stages.chain_loss`) with the other networks frozen.
-      chain_lr: its Adam learning rate.
-      chain_weights: (w_nll, w_int, w_best[, w_cover]), the weights of its terms: the
-        endpoint likelihood under the inclination, the soft-argmax intention's distance, the
-        best of the K_e intentions' distance and the expected nearest of K_e draws from the
-        inclination (`train.stages.chain_terms`; a missing w_cover is 0).
-      chain_bandwidth: the kernel width h of its likelihood, which also scales its two
-        distances (data units; 0: `intent.kde_bandwidth`).
+      addr_batch_size: agents per step of the addresser and chain stages (0: batch_size).
+        Larger batches amortise W_m over the whole bank, which every addresser step embeds.
+      stopping: validation and early stopping of the autoencoder, addresser, cGAN and joint
+        stages (`Stopping`).
+      chain: the runs of the chain stage, in order (`ChainRun`; () = no chain stage); each
+        starts from the best addressers of the one before.
       chain_holdout: the bank rows held out of a training sample's retrieval in the chain and
         joint stages (`train.loop.holdout_groups`): "track" (the sample's own track and its
         copies) or "scene_time" (also every row of its scene whose window overlaps its own
         in time: the agents walking beside it, which the validation split never has).
-      chain_select: what the chain stage keeps its best epoch by, on validation: "minfde"
-        (the minFDE_K of its K intentions, one evaluation key) or "nll" (the true endpoint's
-        likelihood under the inclination, `evaluation.calibration` at the one kernel width that
-        fits uniform weights best at the stage's start: smooth, and free of the keys' noise).
       joint_epochs: epochs of the "joint" stage (0: not run), Section IV-B's fine-tuning of
         all modules together (`train.stages.joint_loss`), after the chain stage.
       joint_lr: its Adam learning rate (the paper: 1e-6), for both of its optax states.
       joint_weights: (w_ae, w_chain, w_gen), the weights of the autoencoder loss, the chain
-        loss (its own terms weighted by `chain_weights`) and the generator's loss.
+        loss (its terms weighted by the last chain run's weights, or the likelihood alone)
+        and the generator's loss.
       init_stage: the stage a run started from a trained model (`--init-from`) goes on at:
         "chain" (the default: every network comes from the model), or an earlier one after
         "bank" ("addr_warm", "addr", "gan"), which trains that stage and every later one
         again; a network that none of the earlier stages trains starts fresh (from
         "addr_warm": the addressers and the cGAN; from "gan": the cGAN). The retrained
         ablations of Table VI use it (`scripts/retrain_ablation.sh`).
-      eval_every: validate every this many epochs.
-      patience: stop a validated stage once this many epochs have passed since its best
-        validation score (0: always run all its epochs). The best state is kept either way.
       ckpt_every_steps: save a resumable checkpoint every this many steps.
       eval_seed: the fixed evaluation key.
-      val_max: the stages validate on at most this many validation samples, an evenly spaced
-        subset (0: the whole split).
     """
     seed: int = 0
     batch_size: int = 256
@@ -292,21 +322,15 @@ class TrainConfig:
     dest_noise: float = 5.0
     adv_weight: float = 0.05
     addr_batch_size: int = 0
-    chain_epochs: int = 0
-    chain_lr: float = 1e-3
-    chain_weights: tuple[float, ...] = (1.0, 0.0, 0.0)
-    chain_bandwidth: float = 0.0
+    stopping: Stopping = Stopping()
+    chain: tuple[ChainRun, ...] = dataclasses.field(default=(), metadata={"item": ChainRun})
     chain_holdout: str = "track"
-    chain_select: str = "minfde"
     joint_epochs: int = 0
     joint_lr: float = 1e-6
     joint_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
     init_stage: str = "chain"
-    eval_every: int = 1
-    patience: int = 0
     ckpt_every_steps: int = 200
     eval_seed: int = 1234
-    val_max: int = 1024
 
 
 @dataclasses.dataclass(frozen=True)
@@ -324,19 +348,80 @@ def to_dict(cfg: Any) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
+# Fields a stored config (an older checkpoint's or run's) may hold that the code no longer
+# has, each with the one value the code now always behaves as: `from_dict` drops such a field
+# when it holds that value and refuses it otherwise (CHANGELOG.md says what each had measured).
+RETIRED: dict[str, Any] = {
+    "train.chain_bandwidth": 0.0,
+}
+# Older train.* fields that `upgrade` maps into today's `Stopping` and `ChainRun` blocks.
+_OLD_STOPPING = ("eval_every", "patience", "val_max")
+_OLD_CHAIN = ("chain_epochs", "chain_lr", "chain_weights", "chain_select")
+
+
+def upgrade(d: dict) -> dict:
+    """A stored config dict (`to_dict` of this or an older version) in today's form: the
+    older flat train.eval_every / patience / val_max become `train.stopping`, and
+    train.chain_epochs / chain_lr / chain_weights / chain_select one `ChainRun` (with that
+    same stopping, which the older one-stage-at-a-time runs applied to the chain) or none;
+    retired fields (`RETIRED`) are dropped when they hold the value the code now behaves as,
+    and any other value raises ValueError naming the field."""
+    d = json.loads(json.dumps(d))
+    t = d.get("train", {})
+    if any(k in t for k in _OLD_STOPPING + _OLD_CHAIN):
+        old = TrainConfig()
+        stop = {k: t.pop(k) for k in _OLD_STOPPING if k in t}
+        chain = {k: t.pop(k) for k in _OLD_CHAIN if k in t}
+        t["stopping"] = {**to_dict(Stopping()), **stop}
+        if chain.get("chain_epochs", 0) > 0:
+            run = ChainRun()
+            t["chain"] = [{"epochs": chain["chain_epochs"], "lr": chain.get("chain_lr", run.lr),
+                           "weights": chain.get("chain_weights", list(run.weights)),
+                           "select": chain.get("chain_select", run.select),
+                           "stopping": t["stopping"]}]
+        else:
+            t["chain"] = list(old.chain)
+    for dotted, value in RETIRED.items():
+        *path, name = dotted.split(".")
+        node = d
+        for p in path:
+            node = node.get(p, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict) and name in node:
+            got = node.pop(name)
+            if json.loads(json.dumps(got)) != json.loads(json.dumps(value)):
+                raise ValueError(f"{dotted} = {got!r}: this setting was retired; the code now "
+                                 f"always behaves as {value!r} (see CHANGELOG.md)")
+    return d
+
+
 def from_dict(d: dict, cls: type = Config) -> Any:
-    """Inverse of `to_dict` (lists become tuples)."""
+    """Inverse of `to_dict` (lists become tuples); a top-level `Config` dict goes through
+    `upgrade` first. A field the class does not have raises ValueError naming it."""
+    if cls is Config:
+        d = upgrade(d)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise ValueError(f"{cls.__name__} has no field {unknown[0]!r} (fields: {', '.join(sorted(names))})")
     kwargs = {}
     for f in dataclasses.fields(cls):
         if f.name not in d:
             continue
-        v = d[f.name]
-        if dataclasses.is_dataclass(f.default):
-            v = from_dict(v, type(f.default))
-        elif isinstance(v, list):
-            v = tuple(v)
-        kwargs[f.name] = v
+        kwargs[f.name] = _field_value(f, d[f.name])
     return cls(**kwargs)
+
+
+def _field_value(f: dataclasses.Field, v: Any) -> Any:
+    """A field's value from its JSON / literal form: a nested dataclass from a dict, a tuple
+    of dataclasses (field metadata "item") from a sequence of dicts, other lists as tuples."""
+    if dataclasses.is_dataclass(f.default) and isinstance(v, dict):
+        return from_dict(v, type(f.default))
+    item = f.metadata.get("item")
+    if item is not None and isinstance(v, (list, tuple)):
+        return tuple(from_dict(x, item) if isinstance(x, dict) else x for x in v)
+    if isinstance(v, list):
+        return tuple(v)
+    return v
 
 
 def replace(cfg: Any, **updates: Any) -> Any:
@@ -357,7 +442,7 @@ def replace(cfg: Any, **updates: Any) -> Any:
         if isinstance(v, str) and old is not None and not isinstance(old, str):
             raise ValueError(f"{where}.{head} holds {type(old).__name__} values "
                              f"(now {old!r}), not the string {v!r}")
-        flat[k] = v
+        flat[k] = _field_value(next(f for f in dataclasses.fields(cfg) if f.name == head), v)
     for head, sub in nested.items():
         flat[head] = replace(getattr(cfg, head), **sub)
     return dataclasses.replace(cfg, **flat)

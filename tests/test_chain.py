@@ -114,7 +114,7 @@ def _terms(logits, points, truth, cfg, best=True):
 
 
 def test_chain_terms_against_numpy_and_a_hand_computed_best_of_k():
-    cfg = config_lib.replace(tiny_config(), **{"train.chain_bandwidth": 0.5,
+    cfg = config_lib.replace(tiny_config(), **{"intent.kde_bandwidth": 0.5,
                                                "intent.num_intentions": 4})
     h = 0.5
     logits = np.array([[0.3, -1.0, 2.0, -np.inf, 0.1], [1.0, -np.inf, -np.inf, 0.0, 0.5]], np.float32)
@@ -145,7 +145,7 @@ def test_chain_terms_against_numpy_and_a_hand_computed_best_of_k():
 def test_chain_nll_gradient_raises_the_candidate_nearest_the_truth():
     """d nll / d logit_i = p_i - r_i (r = the posterior responsibilities): negative for the
     candidate at the truth, positive for the far ones."""
-    cfg = config_lib.replace(tiny_config(), **{"train.chain_bandwidth": 0.3})
+    cfg = config_lib.replace(tiny_config(), **{"intent.kde_bandwidth": 0.3})
     logits = jnp.zeros((1, 4))
     points = jnp.asarray([[[0.0, 0.0], [2.0, 0.0], [0.0, 2.0], [3.0, 3.0]]])
     truth = jnp.asarray([[0.05, 0.0]])

@@ -21,7 +21,7 @@ pytestmark = pytest.mark.slow
 def setup():
     """A fresh tiny model, its banks with every row's track, one batch and its tracks, and the
     joint loss with its gradient, jitted once (weights 0.5 / 2 / 3, no best-of-K term)."""
-    cfg = config_lib.replace(tiny_config(), **{"train.chain_weights": (1.0, 0.5, 0.0),
+    cfg = config_lib.replace(tiny_config(), **{"train.chain": ({"epochs": 1, "weights": (1.0, 0.5, 0.0)},),
                                                 "train.joint_weights": (0.5, 2.0, 3.0)})
     s = load_split("synthetic", "train", None, cfg.data)
     run = loop.fresh_run(cfg)
@@ -88,7 +88,7 @@ def test_the_joint_gradient_reaches_every_module_as_finite_differences_say(setup
 def test_joint_stage_from_a_trained_model_resumes_exactly(trained, tmp_path, monkeypatch):
     """`--init-from` a trained model with only the joint stage: it changes the autoencoders,
     and a run "killed" after its 2nd and 4th save ends where an uninterrupted one does."""
-    cfg = config_lib.replace(tiny_config(), **{"train.chain_epochs": 0, "train.joint_epochs": 2,
+    cfg = config_lib.replace(tiny_config(), **{"train.chain": (), "train.joint_epochs": 2,
                                                 "train.joint_lr": 1e-3, "train.ckpt_every_steps": 2})
     ref = tmp_path / "ref"
     loop.train_and_evaluate(cfg, ref, progress=False, log=lambda *_: None, init_from=str(trained))

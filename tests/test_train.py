@@ -185,10 +185,10 @@ def test_checkpoint_data_files_stay_small(tmp_path):
 
 @pytest.mark.slow
 def test_patience_stops_a_stage_and_keeps_its_best(tmp_path):
-    """With train.patience = 2, a stage whose validation scores run 5, 4, 4.5, 4.6, ... stops
+    """With train.stopping.patience = 2, a stage whose validation scores run 5, 4, 4.5, 4.6, ... stops
     after epoch 4 (two epochs past the best, epoch 2) and keeps epoch 2's state."""
     from dpiu_jax import config as config_lib
-    cfg = config_lib.replace(tiny_config(), **{"train.patience": 2})
+    cfg = config_lib.replace(tiny_config(), **{"train.stopping.patience": 2})
     tr = loop.Trainer(cfg, tmp_path, progress=False, log=lambda *_: None)
     scores = iter([5.0, 4.0, 4.5, 4.6, 4.7, 4.8])
     seen = []
@@ -481,10 +481,11 @@ def test_cli_init_from_takes_the_models_config(trained, tmp_path):
     overridden), and refuses a --dataset the model was not trained on, in one line."""
     wd = tmp_path / "run"
     r = _run("train.py", "--init-from", str(trained), "--workdir", str(wd), "--no-progress",
-             "--set", "train.chain_lr=0.0005")
+             "--set", "train.chain=({'epochs': 1, 'lr': 0.0005, 'weights': (1.0, 0.5, 0.5)},)")
     assert r.returncode == 0, r.stderr[-2000:]
     cfg, _, _, meta = evaluation.load_checkpoint(wd)
-    assert cfg == config_lib.replace(tiny_config(), **{"train.chain_lr": 0.0005})
+    run = config_lib.ChainRun(epochs=1, lr=0.0005, weights=(1.0, 0.5, 0.5))
+    assert cfg == config_lib.replace(tiny_config(), **{"train.chain": (run,)})
     assert {"ae", "addr", "gan", "chain", "joint"} <= set(meta["seconds"])
     r = _run("train.py", "--init-from", str(trained), "--dataset", "eth", "--workdir", str(tmp_path / "x"))
     assert r.returncode == 2 and "is a synthetic model, not eth" in r.stderr
@@ -493,8 +494,8 @@ def test_cli_init_from_takes_the_models_config(trained, tmp_path):
 def test_validation_subset_is_evenly_spaced_and_val_max_0_is_the_whole_split():
     cfg = tiny_config()
     whole = load_split("synthetic", "val", None, cfg.data)
-    _, sub = loop.load_training_data(config_lib.replace(cfg, **{"train.val_max": 20}), None)
-    _, full = loop.load_training_data(config_lib.replace(cfg, **{"train.val_max": 0}), None)
+    _, sub = loop.load_training_data(cfg, None, val_max=20)
+    _, full = loop.load_training_data(cfg, None, val_max=0)
     assert len(whole) > 20 and len(sub) == 20 and len(full) == len(whole)
     np.testing.assert_array_equal(sub.obs[0], whole.obs[0])
     np.testing.assert_array_equal(sub.obs[-1], whole.obs[-1])
@@ -503,12 +504,13 @@ def test_validation_subset_is_evenly_spaced_and_val_max_0_is_the_whole_split():
 
 @pytest.mark.slow
 def test_chain_select_nll_keeps_the_epoch_of_the_lowest_validation_likelihood(trained, tmp_path):
-    """train.chain_select = "nll": every chain epoch logs the validation NLL beside minFDE, the
+    """A chain run with select = "nll": every chain epoch logs the validation NLL beside minFDE, the
     width is fitted once at the stage's start (to uniform weights, as evaluate.py fits it), and
     the exported addresser is the epoch with the lowest NLL: `evaluation.calibration` of the
     exported model at that width gives the kept score."""
-    cfg = config_lib.replace(tiny_config(), **{"train.chain_epochs": 3, "train.chain_lr": 0.05,
-                                               "train.chain_select": "nll"})
+    cfg = config_lib.replace(tiny_config(), **{"train.chain": (
+        config_lib.ChainRun(epochs=3, lr=0.05, select="nll",
+                            stopping=config_lib.Stopping(patience=0, val_max=1024)),)})
     meta = loop.train_and_evaluate(cfg, tmp_path, init_from=str(trained), progress=False,
                                    log=lambda *_: None)
     recs = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
@@ -517,13 +519,13 @@ def test_chain_select_nll_keeps_the_epoch_of_the_lowest_validation_likelihood(tr
     assert all(r["val_score"] == r["val_nll"] and "val_intent_minFDE" in r for r in chain)
     assert meta["best"]["chain"] == min(r["val_nll"] for r in chain)
     c0, p0, b0, _ = evaluation.load_checkpoint(trained)         # the stage's start
-    _, val = loop.load_training_data(c0, None)
+    _, val = loop.load_training_data(c0, None, val_max=1024)
     grid = evaluation.calibration(c0, p0, b0, val, evaluation.bandwidth_grid(val))
     assert chain[0]["val_nll_uniform"] == pytest.approx(float(np.min(grid["nll_uniform"])), rel=1e-5)
     h = float(grid["bandwidths"][int(np.argmin(grid["nll_uniform"]))])
     c1, p1, b1, _ = evaluation.load_checkpoint(tmp_path)
     kept = evaluation.calibration(c1, p1, b1, val, [h])
     assert float(kept["nll_inclination"][0]) == pytest.approx(meta["best"]["chain"], rel=1e-5)
-    bad = config_lib.replace(cfg, **{"train.chain_select": "fde"})
-    with pytest.raises(ValueError, match="train.chain_select"):
-        loop.Trainer(bad, tmp_path / "bad", progress=False, log=lambda *_: None).stage_chain()
+    bad = config_lib.ChainRun(select="fde")
+    with pytest.raises(ValueError, match=r"train.chain\[\].select"):
+        loop.Trainer(cfg, tmp_path / "bad", progress=False, log=lambda *_: None).stage_chain("chain", bad)

@@ -7,6 +7,7 @@ continues from the last checkpoint, and because data order (seed, epoch) and ste
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import sys
@@ -20,22 +21,39 @@ from tqdm import tqdm
 
 from dpiu_jax import config as config_lib
 from dpiu_jax import memory, model
-from dpiu_jax.config import Config
+from dpiu_jax.config import ChainRun, Config, Stopping
 from dpiu_jax.data import iterate_batches, load_split
 from dpiu_jax.data.batching import batch_from_samples, epoch_batches, num_batches, padded_rows
 from dpiu_jax.data.samples import concatenate
 from dpiu_jax import checkpoint, evaluation
 from dpiu_jax.train import lock, parallel, stages
 
-def load_training_data(cfg: Config, data_root):
+def load_training_data(cfg: Config, data_root, val_max: int = 0):
+    """(train, val) samples; train with `data.augment_reverse`'s copies, val cut to
+    `val_subset(val, val_max)`."""
     train = load_split(cfg.data.dataset, "train", data_root, cfg.data)
     if cfg.data.augment_reverse:
         train = concatenate([train, train.reversed()])
     val = load_split(cfg.data.dataset, "val", data_root, cfg.data)
-    n = cfg.train.val_max
-    if n and len(val) > n:                  # an even, fixed subset
+    return train, val_subset(val, val_max)
+
+
+def val_subset(val, n: int):
+    """At most `n` validation samples, an even, fixed subset (`Stopping.val_max`; 0: all)."""
+    if n and len(val) > n:
         val = val.subset(np.linspace(0, len(val) - 1, n).astype(int))
-    return train, val
+    return val
+
+
+@dataclasses.dataclass(frozen=True)
+class Stage:
+    """One entry of the training recipe's stage table (`Trainer.table`): its name (the key of
+    its time, best score and best epoch in the run's metadata), the function that runs it,
+    its validation and early stopping (None: not validated) and its kind (`stages.STAGES`)."""
+    name: str
+    run: Callable[[], None]
+    stopping: Stopping | None
+    kind: str
 
 
 BANK_AUGMENTS = ("reverse", "mirror")
@@ -177,9 +195,10 @@ class Trainer:
         self.workdir.mkdir(parents=True, exist_ok=True)
         if self.main:                           # one training process per workdir
             lock.acquire(self.workdir)
-        self.train, self.val = load_training_data(cfg, data_root)
+        self.train, self.val_all = load_training_data(cfg, data_root)
+        self.val = self.val_all          # the running stage's (`Stopping.val_max`)
         self.log(f"[data] {cfg.data.dataset}: {len(self.train)} train samples, "
-                 f"{len(self.val)} validation samples ({self.train.units})")
+                 f"{len(self.val_all)} validation samples ({self.train.units})")
         if self.main:
             (self.workdir / "config.json").write_text(json.dumps(config_lib.to_dict(cfg), indent=2))
         if tensorboard and self.main:
@@ -195,12 +214,13 @@ class Trainer:
                      "versions": checkpoint.versions(), "data": self.train.identity}
         if self.mngr.latest() is not None:
             self.run, meta = self.mngr.restore(self.run)
-            if meta.get("config") != self.meta["config"]:
+            # the same recipe, whatever version of the code wrote it (`config.upgrade`)
+            if config_lib.from_dict(meta.get("config", {})) != cfg:
                 raise checkpoint.CheckpointError(
                     f"{self.workdir}/ckpt holds a run with another config; use a new --workdir")
-            self.meta = meta
+            self.meta = dict(meta, config=config_lib.to_dict(cfg))
             init_from = None
-            self.log(f"[resume] stage {stages.STAGES[min(meta['stage'], len(stages.STAGES) - 1)]}"
+            self.log(f"[resume] stage {self.table[min(meta['stage'], len(self.table) - 1)].name}"
                      f" epoch {meta['epoch']} batch {meta['batch']} (step {meta['step']})")
         self.key = jax.random.key(cfg.train.seed)
         self._frozen = self._chain = self._chain_banks = self._tracks = None
@@ -225,8 +245,9 @@ class Trainer:
         _, loaded, _, source = evaluation.load_checkpoint(path)
         # the model's training time includes the stages it inherits: all of them when it goes
         # on from the whole model, those before `start` when it trains networks afresh
-        keep = stages.STAGES if si >= stages.STAGES.index("chain") else stages.STAGES[:si]
-        self.meta["seconds"] = {k: v for k, v in source.get("seconds", {}).items() if k in keep}
+        seconds = source.get("seconds", {})
+        self.meta["seconds"] = (dict(seconds) if si >= stages.STAGES.index("chain") else
+                                {k: v for k, v in seconds.items() if k in stages.STAGES[:si]})
         fresh = best_params(self.run)
         # the networks whose first training stage comes at or after `start` start fresh
         first = {"ae": "ae", "addr": "addr_warm", "gen": "gan", "disc": "gan"}
@@ -249,7 +270,8 @@ class Trainer:
         self.run.update(ae_best=p["ae"], addr_best=p["addr"], gen_best=p["gen"])
         self.run["disc"] = self.run["disc"].replace(params=p["disc"])
         self.run["banks"], msgs = build_banks(self.cfg, p["ae"], self.train, self.bank_features)
-        self.meta["stage"] = si
+        self.meta["stage"] = next(i for i, st in enumerate(self.table)
+                                  if stages.STAGES.index(st.kind) >= si)
         self.meta["init_from"] = str(path)
         self.log(f"[init] networks from {path}; training banks rebuilt: " + ", ".join(msgs))
 
@@ -266,19 +288,28 @@ class Trainer:
         self.gan_step = jax.jit(functools.partial(stages.gan_step, cfg=cfg))
         self.pred_eval = jax.jit(functools.partial(stages.predict_eval, cfg=cfg, k=cfg.intent.num_intentions))
         self.chain_features = jax.jit(functools.partial(stages.chain_features, cfg=cfg))
-        self.chain_step = jax.jit(functools.partial(stages.chain_step, cfg=cfg))
+        self._chain_steps: dict = {}          # one jitted chain step per ChainRun.weights
         self.chain_nearest = jax.jit(functools.partial(stages.chain_nearest, cfg=cfg))
         self.joint_step = jax.jit(functools.partial(stages.joint_step, cfg=cfg))
         if self.mesh is not None:
             self.run = parallel.replicate(self.run, self.mesh)
             dp = functools.partial(parallel.data_parallel, mesh=self.mesh)
             self.ae_step, self.gan_step = dp(self.ae_step), dp(self.gan_step)
-            self.chain_step, self.joint_step = dp(self.chain_step), dp(self.joint_step)
+            self.joint_step = dp(self.joint_step)
             self.addr_steps = {w: dp(f) for w, f in self.addr_steps.items()}
             (self.ae_eval, self.bank_features, self.frozen_features, self.int_eval,
              self.pred_eval) = (dp(f, gather=True) for f in (
                 self.ae_eval, self.bank_features, self.frozen_features, self.int_eval,
                 self.pred_eval))
+
+    def chain_step(self, weights: tuple[float, ...]) -> Callable:
+        """`stages.chain_step` jitted for one run's loss weights (data-parallel on a mesh)."""
+        if weights not in self._chain_steps:
+            fn = jax.jit(functools.partial(stages.chain_step, cfg=self.cfg, weights=weights))
+            if self.mesh is not None:
+                fn = parallel.data_parallel(fn, mesh=self.mesh)
+            self._chain_steps[weights] = fn
+        return self._chain_steps[weights]
 
     def _log_metrics(self, rec: dict):
         if not self.main:
@@ -296,8 +327,8 @@ class Trainer:
         """Add the wall time since the last call to the running stage's meta["seconds"], so a
         checkpoint carries the time spent up to it and a resumed stage reports its whole time."""
         now = time.time()
-        if self._clock is not None and self.meta["stage"] < len(stages.STAGES):
-            name = stages.STAGES[self.meta["stage"]]
+        if self._clock is not None and self.meta["stage"] < len(self.table):
+            name = self.table[self.meta["stage"]].name
             self.meta["seconds"][name] = self.meta["seconds"].get(name, 0.0) + now - self._clock
         self._clock = now
 
@@ -317,20 +348,40 @@ class Trainer:
         finally:
             lock.release(self.workdir)
 
+    @functools.cached_property
+    def table(self) -> tuple[Stage, ...]:
+        """The recipe's stages in order, each with its own early stopping: the autoencoders,
+        the banks, the addresser's warm-up and training, the cGAN, each run of the chain stage
+        (`train.chain`: "chain", "chain2", ...) and the joint fine-tune (a no-op at
+        `train.joint_epochs` 0)."""
+        t = self.cfg.train
+        table = [Stage("ae", self.stage_ae, t.stopping, "ae"),
+                 Stage("bank", self.stage_bank, None, "bank"),
+                 Stage("addr_warm", self.stage_addr_warm, None, "addr_warm"),
+                 Stage("addr", self.stage_addr, t.stopping, "addr"),
+                 Stage("gan", self.stage_gan, t.stopping, "gan")]
+        for i, run in enumerate(t.chain):
+            name = "chain" if i == 0 else f"chain{i + 1}"
+            table.append(Stage(name, functools.partial(self.stage_chain, name, run),
+                               run.stopping, "chain"))
+        table.append(Stage("joint", self.stage_joint, t.stopping, "joint"))
+        return tuple(table)
+
     def _run_all(self, only: str | None) -> dict:
-        for si, name in enumerate(stages.STAGES):
+        for si, st in enumerate(self.table):
             if si < self.meta["stage"]:
                 continue
-            if only is not None and name != only:
-                self.log(f"[stage] {name}: not run (--stage {only})")
+            if only is not None and st.kind != only:
+                self.log(f"[stage] {st.name}: not run (--stage {only})")
                 break
             self._clock = time.time()
-            getattr(self, f"stage_{name}")()
+            self.val = val_subset(self.val_all, st.stopping.val_max if st.stopping else 0)
+            st.run()
             self._account_time()
             self._clock = None
             self.meta.update(stage=si + 1, epoch=0, batch=0)
             self.save()
-        if self.meta["stage"] >= len(stages.STAGES):
+        if self.meta["stage"] >= len(self.table):
             self.export()
         self.mngr.close()
         return self.meta
@@ -339,8 +390,10 @@ class Trainer:
                 best_key: str | None, lower_is_better: bool = True, batch_size: int = 0):
         cfg, bs = self.cfg, batch_size or self.cfg.train.batch_size
         nb = num_batches(len(self.train), bs)
-        stage_salt = stages.STAGES.index(name) * 100_003
-        patience = cfg.train.patience if validate is not None else 0
+        si = next(i for i, st in enumerate(self.table) if st.name == name)
+        stop = self.table[si].stopping or Stopping()
+        stage_salt = si * 100_003
+        patience = stop.patience if validate is not None else 0
         best_epoch = self.meta.setdefault("best_epoch", {})
         while self.meta["epoch"] < n_epochs:
             if patience and self.meta["epoch"] - best_epoch.get(name, 0) >= patience:
@@ -373,7 +426,7 @@ class Trainer:
             loss_sum, loss_n = loss_sum + sum(vals), loss_n + len(vals)
             bar.close()
             rec = {"stage": name, "epoch": ep + 1, "train_loss": loss_sum / max(loss_n, 1)}
-            if validate is not None and ((ep + 1) % cfg.train.eval_every == 0 or ep + 1 == n_epochs):
+            if validate is not None and ((ep + 1) % stop.eval_every == 0 or ep + 1 == n_epochs):
                 val = validate()
                 rec.update(val)
                 score = val["val_score"]
@@ -395,10 +448,11 @@ class Trainer:
             self.save()
 
     def _current(self, name: str):
+        kind = next(st.kind for st in self.table if st.name == name)
         return {"ae": lambda: self.run["ae"].params, "addr_warm": lambda: self.run["addr"].params,
                 "addr": lambda: self.run["addr"].params, "gan": lambda: self.run["gen"].params,
                 "chain": lambda: self.run["addr"].params,
-                "joint": lambda: self.run["joint"].params}[name]()
+                "joint": lambda: self.run["joint"].params}[kind]()
 
     def stage_ae(self):
         def step(batch, rows, key):
@@ -554,26 +608,28 @@ class Trainer:
                  f"{time.time() - t0:.1f} s; truth to nearest candidate "
                  f"{np.mean(np.concatenate(nearest)):.4f} {self.train.units}")
 
-    def stage_chain(self):
+    def stage_chain(self, name: str, run: ChainRun):
+        """One run of the chain stage (`ChainRun`), from the best addressers so far."""
         t = self.cfg.train
-        if t.chain_epochs <= 0:
+        if run.epochs <= 0:
             return
-        if t.chain_select not in CHAIN_SELECT:
-            raise ValueError(f"train.chain_select must be one of {CHAIN_SELECT}, not {t.chain_select!r}")
+        if run.select not in CHAIN_SELECT:
+            raise ValueError(f"train.chain[].select must be one of {CHAIN_SELECT}, not {run.select!r}")
         if self._chain is None:
             self._build_chain()
-        validate = functools.partial(self._chain_validate, t.chain_select)
+        validate = functools.partial(self._chain_validate, run.select)
         if self.meta["epoch"] == 0 and self.meta["batch"] == 0:   # its own optimizer state
-            self.run["addr"] = stages.make_state(self.run["addr_best"], t.chain_lr, t.clip)
+            self.run["addr"] = stages.make_state(self.run["addr_best"], run.lr, t.clip)
             self.meta.pop("chain_nll_width", None)
-            self._validate_start("chain", validate)
+            self._validate_start(name, validate)
+        weights = tuple(run.weights)
 
         def step(batch, rows, key):
             data = jax.tree.map(lambda a: a[rows], self._chain)
-            self.run["addr"], loss, _ = self.chain_step(self.run["addr"], self._chain_banks,
-                                                        batch, data, key)
+            self.run["addr"], loss, _ = self.chain_step(weights)(
+                self.run["addr"], self._chain_banks, batch, data, key)
             return loss
-        self._epochs("chain", t.chain_epochs, step, validate, "addr_best",
+        self._epochs(name, run.epochs, step, validate, "addr_best",
                      batch_size=t.addr_batch_size)
 
     def _chain_validate(self, select: str) -> dict:
@@ -636,7 +692,8 @@ class Trainer:
         self._chain_banks = None
 
     def export(self):
-        meta = {k: self.meta[k] for k in ("config", "versions", "data", "best", "seconds", "step")}
+        meta = {k: self.meta[k] for k in ("versions", "data", "best", "seconds", "step")}
+        meta["config"] = config_lib.to_dict(self.cfg)   # in today's form (`config.upgrade`)
         if self._chain_banks is not None:    # the chain stage built the exported banks already
             banks, msgs = self._chain_banks, []
         else:

@@ -246,7 +246,7 @@ def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True,
     """The four per-agent terms of the chain loss (all differentiable in the logits):
 
     - nll: -log sum_i p_i N(truth; y_i, h^2 I), p = softmax(logits) (eq. 13), h =
-      `chain_bandwidth` (`metrics.endpoint_nll`): the calibration of the inclination.
+      `intent.kde_bandwidth` (`metrics.endpoint_nll`): the calibration of the inclination.
     - int: |y_max - truth| / h, y_max = sum_i p_i y_i, the soft-argmax intention (eq. 14).
     - best: min over the K_e intentions (y_max and the centres of the p-weighted k-means of
       eq. 15-16, fixed Lloyd iterations from a k-means++ start) of |y_k - truth| / h: the
@@ -257,7 +257,7 @@ def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True,
       `cover`).
 
     logits [B, N] (-inf = missing), points [B, N, 2], truth [B, 2] -> four [B]."""
-    h = chain_bandwidth(cfg)
+    h = float(cfg.intent.kde_bandwidth)
     valid = jnp.isfinite(logits)
     p = masked_softmax(jnp.where(valid, logits, 0.0), valid)
     nll = metrics.endpoint_nll(points, p, truth, h)
@@ -275,28 +275,31 @@ def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True,
     return nll, l_int, jnp.min(d, -1) / h, l_cover
 
 
-def chain_bandwidth(cfg: Config) -> float:
-    """h of the chain loss (`train.chain_bandwidth`, 0 = `intent.kde_bandwidth`), data units."""
-    return float(cfg.train.chain_bandwidth or cfg.intent.kde_bandwidth)
+def joint_chain_weights(cfg: Config) -> tuple[float, ...]:
+    """The chain terms' weights inside the joint loss: the last chain run's (`ChainRun.weights`),
+    or the likelihood alone when the recipe has no chain run."""
+    return tuple(cfg.train.chain[-1].weights) if cfg.train.chain else (1.0, 0.0, 0.0)
 
 
-def chain_loss(addr_params, banks, data: ChainData, truth, mask, key, cfg: Config):
-    """w_nll nll + w_int int + w_best best + w_cover cover (`chain_terms`, weights
-    `train.chain_weights`, missing trailing weights 0), averaged over the real rows; aux: the
+def chain_loss(addr_params, banks, data: ChainData, truth, mask, key, cfg: Config,
+               weights: tuple[float, ...] = (1.0, 0.0, 0.0)):
+    """w_nll nll + w_int int + w_best best + w_cover cover (`chain_terms`, `weights` as in
+    `ChainRun.weights`, missing trailing weights 0), averaged over the real rows; aux: the
     four terms' averages."""
-    w = tuple(cfg.train.chain_weights) + (0.0,) * (4 - len(cfg.train.chain_weights))
+    w = tuple(weights) + (0.0,) * (4 - len(weights))
     logits, points = chain_logits(addr_params, banks, data, cfg)
     terms = chain_terms(logits, points, truth, key, cfg, best_of_k=w[2] != 0, cover=w[3] != 0)
     total = sum(wi * t for wi, t in zip(w, terms))
     return masked_mean(total, mask), tuple(masked_mean(t, mask) for t in terms)
 
 
-def chain_step(state, banks, batch: Batch, data: ChainData, key, *, cfg: Config):
-    """One update of the addressers through the chain (`chain_loss`); the networks that made
-    `data` are frozen."""
+def chain_step(state, banks, batch: Batch, data: ChainData, key, *, cfg: Config,
+               weights: tuple[float, ...] = (1.0, 0.0, 0.0)):
+    """One update of the addressers through the chain (`chain_loss` with one `ChainRun`'s
+    `weights`); the networks that made `data` are frozen."""
     _, fut, _ = prepare(batch, cfg, None)
     (loss, terms), g = jax.value_and_grad(chain_loss, has_aux=True)(
-        state.params, banks, data, fut[:, -1], jnp.asarray(batch.mask), key, cfg)
+        state.params, banks, data, fut[:, -1], jnp.asarray(batch.mask), key, cfg, weights)
     return state.apply_gradients(grads=g), loss, terms
 
 
@@ -376,7 +379,8 @@ def joint_loss(g_params, disc_params, banks, bank_groups, inputs: Inputs, fut, m
     l_chain = jnp.zeros(())
     if w_chain:                          # (w_chain = 0, the paper's objective: no decoding)
         data = _chain_data(ae, banks, bank_groups, inputs, feats, groups, cfg)
-        l_chain, _ = chain_loss(g_params["addr"], banks, data, fut[:, -1], mask, key, cfg)
+        l_chain, _ = chain_loss(g_params["addr"], banks, data, fut[:, -1], mask, key, cfg,
+                                joint_chain_weights(cfg))
     y = model.modules(cfg).gen.apply(g_params["gen"], feats[0], goal, z)
     l_gen, _ = g_loss(y, disc_params, inputs.past, fut, mask, cfg)
     total = w_ae * l_ae + w_chain * l_chain + w_gen * l_gen
