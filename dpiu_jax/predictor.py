@@ -5,6 +5,10 @@
     out = p.predict(past, neighbours, neighbour_mask, k=20, key=jax.random.key(0))
     out.traj, out.intentions, out.probs     # [N, k, T_pred, 2], [N, k, 2], [N, k]: world units
 
+    scene = dpiu_jax.data.tracks.read_tracks("scene.csv", fps=25)    # your own tracks
+    f = p.predict_tracks(scene, at=None, k=20)      # every agent with a full past at the last frame
+    f[3].traj, f.frames                             # [k, T_pred, 2] in the file's units; [T_pred]
+
 Agents run in chunks of `BUCKETS[-1]` (64), the last one padded to the next power of two
 (`BUCKETS`), so the cost grows with N in steps of at most 2x of the remainder, never of the
 whole scene (80 agents cost a batch of 64 plus one of 16, not a batch of 128), and each
@@ -27,15 +31,16 @@ BUCKETS = (1, 2, 4, 8, 16, 32, 64)      # chunks of 64; a remainder pads to a po
 
 def load_prepared(path: str | os.PathLike):
     """(cfg, params, banks as `model.ReadyBank`s, meta) of a shipped model's name
-    (`dpiu_jax.models`), a model directory or a training workdir: `evaluation.load_checkpoint` and `model.prepare_banks`, or, when the cache is on,
+    (`dpiu_jax.models`), a model directory or a training workdir: `models.load_resolved` and
+    `model.prepare_banks`, or, when the cache is on,
     the same arrays read back from the prepared-model cache (`compile_cache.prepared_model`),
     which skips orbax altogether."""
     from dpiu_jax import models
     path = models.resolve(path)
 
     def build():
-        from dpiu_jax.evaluation import load_checkpoint, ready_banks
-        cfg, params, banks, meta = load_checkpoint(path)
+        from dpiu_jax.evaluation import ready_banks
+        cfg, params, banks, meta = models.load_resolved(path)
         return cfg, params, ready_banks(params, banks, cfg), meta
     return _cache.prepared_model(path, build)
 
@@ -163,3 +168,36 @@ class Predictor:
                               np.zeros((0, k, 2), np.float32), np.zeros((0, k), np.float32))
         cat = lambda i: np.concatenate([np.asarray(o[i])[:m] for m, o in outs])
         return Prediction(cat(0), cat(1), cat(2))
+
+    def predict_tracks(self, tracks, at: float | None = None, *, k: int = 20,
+                       key: jax.Array | None = None):
+        """K futures of every agent of a scene that has a full observed window ending at
+        frame `at`, with its neighbours chosen as in training (docs/own-data.md).
+
+        Args:
+          tracks: `data.tracks.SceneTracks` (`read_tracks(path, fps, units)` or
+            `SceneTracks.from_arrays`), in its own frames and units (meters, or pixels with
+            `px_per_m` where the model's units differ).
+          at: the frame the observed windows end at; None: the scene's last frame.
+          k, key: as in `predict` (agents in id order).
+        Returns:
+          `data.tracks.SceneForecast`: id -> `Forecast` (traj [k, T_pred, 2] and intentions
+          [k, 2] in the input's units, probs [k]), with the forecast steps' `frames` and
+          `times` (seconds) and the ids at `at` that were not forecast (`waiting`).
+        Raises DataError when nobody has a full window at `at` (or `at` lies outside the
+        scene), and ValueError on a k the model cannot give.
+
+        The tracks are resampled to the model's step (`data.STEP_SECONDS` of its dataset) on
+        a grid through `at` (`data.tracks.scene_windows`); an agent's window is t_obs grid
+        points without a gap longer than one step; its neighbours are the other agents with
+        such a window, the max_neighbors nearest at `at` (`data.windows.same_window_neighbours`).
+        """
+        from dpiu_jax.data import STEP_SECONDS, UNITS
+        from dpiu_jax.data import tracks as tracks_lib
+        d = self.cfg.data
+        self.cfg.intent.check_k(k)
+        win = tracks_lib.scene_windows(tracks, d.t_obs, d.max_neighbors, STEP_SECONDS[d.dataset],
+                                       UNITS[d.dataset], at)
+        out = self.predict(win.obs, win.nbr, win.nbr_mask, k=k, key=key)
+        return tracks_lib.scene_forecast(tracks, win, out.traj, out.intentions, out.probs,
+                                         d.t_pred)

@@ -46,3 +46,40 @@ def save_scenes(out_dir, samples, preds, n: int, prefix: str) -> list[str]:
         plt.close(fig)
         paths.append(str(path))
     return paths
+
+
+def plot_forecast(scene, forecast, history: float | None = None, title: str = ""):
+    """A scene's tracks up to the forecast frame and every forecast agent's K futures.
+
+    Args:
+      scene: `data.tracks.SceneTracks` (its own units); forecast: `data.tracks.SceneForecast`
+        of it (`Predictor.predict_tracks`).
+      history: frames of past drawn before `forecast.at` (None: twice the observed window).
+    Returns a matplotlib Figure: the tracks in grey, the observed windows in blue, the futures
+    in orange (opacity by probability), the intentions shaded by probability.
+    """
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=100)
+    at = forecast.at
+    span = 2 * (forecast.past_frames[-1] - forecast.past_frames[0]) if history is None else history
+    seen = (scene.frame <= at) & (scene.frame >= at - span)
+    for aid in np.unique(scene.agent[seen]):
+        rows = seen & (scene.agent == aid)
+        order = np.argsort(scene.frame[rows])
+        xy = scene.xy[rows][order]
+        ax.plot(xy[:, 0], xy[:, 1], color="0.75", lw=0.8)
+    for aid, f in forecast.items():
+        p = np.asarray(f.probs) / max(float(np.max(f.probs)), 1e-12)
+        for kk in range(f.traj.shape[0]):
+            line = np.concatenate([f.past[-1:], f.traj[kk]], 0)
+            ax.plot(line[:, 0], line[:, 1], color="tab:orange", lw=0.8, alpha=0.2 + 0.8 * p[kk])
+        ax.scatter(f.intentions[:, 0], f.intentions[:, 1], c=p, cmap="Reds", vmin=0, vmax=1,
+                   s=14, edgecolors="k", linewidths=0.2, zorder=3)
+        ax.plot(f.past[:, 0], f.past[:, 1], "o-", color="tab:blue", ms=2, lw=1.2)
+        ax.annotate(str(aid), f.past[-1], fontsize=6, xytext=(2, 2), textcoords="offset points")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(f"x ({forecast.units})")
+    ax.set_ylabel(f"y ({forecast.units})")
+    k = next(iter(forecast.values())).traj.shape[0] if len(forecast) else 0
+    ax.set_title(title or f"{len(forecast)} agents at frame {at:g}, {k} futures each", fontsize=8)
+    fig.tight_layout()
+    return fig

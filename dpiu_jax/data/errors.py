@@ -59,6 +59,19 @@ class Table:
         return int(self.values.shape[0])
 
 
+def read_text(path: str, encoding: str = "utf-8") -> tuple[str, bytes]:
+    """(text, raw bytes) of a file; DataError naming the file (and the line of the first bad
+    byte) when it cannot be read or is not UTF-8 text ("utf-8-sig" also drops a BOM)."""
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as e:
+        raise DataError(f"cannot read file ({e.strerror or e})", path) from None
+    try:
+        return raw.decode(encoding), raw
+    except UnicodeDecodeError as e:
+        raise DataError("not UTF-8 text", path, raw[: e.start].count(b"\n") + 1) from None
+
+
 def read_table(path: str | os.PathLike, ncols: int) -> Table:
     """Read a whitespace-separated numeric table with exactly `ncols` columns.
 
@@ -66,15 +79,7 @@ def read_table(path: str | os.PathLike, ncols: int) -> Table:
     non-blank line), wrong column count, non-numeric field, NaN or infinite value.
     """
     path = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as e:
-        raise DataError(f"cannot read file ({e.strerror or e})", path) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise DataError("not UTF-8 text", path, line) from None
+    text, raw = read_text(path)
 
     rows: list[list[str]] = []
     lines: list[int] = []

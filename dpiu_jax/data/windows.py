@@ -178,9 +178,17 @@ def sample_arrays(win: Windows, nbr_idx: np.ndarray, nbr_count: np.ndarray, t_ob
                 agent_id=win.agent, start_frame=win.start_frame, nbr_count=nbr_count)
 
 
+def same_window_neighbours(win: Windows, t_obs: int, max_neighbors: int
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """ETH-UCY / ApolloScape / synthetic / own-tracks neighbour rule: the agents complete in
+    the same window (the same start frame), nearest at the last observed step first
+    (`nearest_in_group`): idx [S, N] (-1 where padded), count [S]."""
+    return nearest_in_group(win.start_frame, win.traj[:, t_obs - 1], max_neighbors)
+
+
 def same_window_samples(tr: Tracks, t_obs: int, t_pred: int, max_neighbors: int,
                         scene: int) -> dict[str, np.ndarray]:
     """ETH-UCY / ApolloScape / synthetic rule: neighbours = agents complete in the same window."""
     win = find_windows(tr, t_obs, t_pred)
-    idx, count = nearest_in_group(win.start_frame, win.traj[:, t_obs - 1], max_neighbors)
+    idx, count = same_window_neighbours(win, t_obs, max_neighbors)
     return sample_arrays(win, idx, count, t_obs, scene)
