@@ -10,32 +10,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dpiu_jax import baselines, compile_cache, memory, metrics, model
+from dpiu_jax import baselines, compile_cache, metrics, model
 from dpiu_jax.config import Config
 from dpiu_jax.data import iterate_batches
-from dpiu_jax import checkpoint
 
 EVAL_BATCH = 512
-
-
-def load_checkpoint(path, cfg_override: Config | None = None):
-    """(cfg, params, banks, meta) from a shipped model's name (`dpiu_jax.models`), a model
-    directory or a training workdir. The banks come without their padding rows
-    (`memory.trim`: same predictions, less work)."""
-    from dpiu_jax import config as config_lib
-    from dpiu_jax import models
-    path = models.resolve(path)
-    meta = checkpoint.read_model_meta(path)
-    cfg = cfg_override or config_lib.from_dict(meta["config"])
-    like = checkpoint.saved_params_like(path)   # the arrays' own shapes (tests/test_shipped.py)
-    if cfg_override is not None:   # the given config's (an incompatible checkpoint fails to restore)
-        full = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
-        like = {k: v for k, v in full.items() if k in like}   # older checkpoints hold "disc" too
-    empty = jax.eval_shape(functools.partial(model.empty_banks, cfg, exported=True))
-    params, banks, meta = checkpoint.load_model(path, like, empty, cfg.memory.store_dtype)
-    # host-side decoding and trimming, then one transfer (eager jnp ops would each compile)
-    params, banks = jax.device_put((params, tuple(memory.trim(b) for b in banks)))
-    return cfg, params, banks, meta
 
 
 def ready_banks(params, banks, cfg: Config) -> tuple:
@@ -100,6 +79,39 @@ def evaluate_model(cfg, params, banks, samples, ks, eval_seed=None):
         preds[k] = (traj, ints, probs)
     result["seconds"] = total
     return result, preds
+
+
+STD_DDOF = 1   # the spread over evaluation keys is the sample standard deviation
+
+
+def evaluate_keys(cfg, params, banks, samples, ks, eval_seeds):
+    """`evaluate_model` under each evaluation key of `eval_seeds` (two or more, distinct), the
+    same compiled programs for every key (the key is a traced argument of `_predict_fn`).
+
+    Returns (result, preds): per metric m of `evaluate_model` (minADE_K, minFDE_K,
+    ADE_at_minFDE_K, oracle_intentions_K for each K) m = the mean over the keys, m_std = their
+    sample standard deviation (`STD_DDOF` = 1) and m_per_key = the values in the order of
+    `eval_seeds`; "seconds" = the prediction time summed over the keys, "seconds_per_key" the
+    time of each; preds are the first key's (those of `evaluate_model`)."""
+    seeds = [int(s) for s in eval_seeds]
+    if len(seeds) < 2 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"evaluation keys {seeds}: give two or more distinct keys "
+                         "(one key: evaluate_model)")
+    banks = ready_banks(params, banks, cfg)      # prepared once for every key and K
+    runs, first = [], None
+    for s in seeds:
+        res, preds = evaluate_model(cfg, params, banks, samples, ks, s)
+        runs.append(res)
+        first = preds if first is None else first
+    result = {}
+    for m in (m for m in runs[0] if m != "seconds"):
+        vals = np.asarray([r[m] for r in runs], np.float64)
+        result[m] = float(vals.mean())
+        result[f"{m}_std"] = float(vals.std(ddof=STD_DDOF))
+        result[f"{m}_per_key"] = [float(v) for v in vals]
+    result["seconds"] = float(sum(r["seconds"] for r in runs))
+    result["seconds_per_key"] = [float(r["seconds"]) for r in runs]
+    return result, first
 
 
 _candidates = jax.jit(model.candidates, static_argnames=("cfg",))
@@ -176,11 +188,22 @@ def evaluate_baseline(name: str, samples, ks, t_pred: int):
     return result
 
 
-def format_line(dataset, split, n, units, ks, result) -> str:
+def format_line(dataset, split, n, units, ks, result, eval_seeds=None) -> str:
+    """One line of a run's numbers; with `eval_seeds` (an `evaluate_keys` result) each metric
+    reads "mean ± std [value of each key]"."""
     parts = [f"Dataset: {dataset}, split: {split}, n: {n}, units: {units}"]
+    if eval_seeds:
+        parts.append(f"eval keys {' '.join(map(str, eval_seeds))}: mean ± sample std "
+                     f"(ddof={STD_DDOF}) [per key]")
+
+    def cell(m):
+        if not eval_seeds:
+            return f"{result[m]:.4f}"
+        per = " ".join(f"{v:.4f}" for v in result[f"{m}_per_key"])
+        return f"{result[m]:.4f} ± {result[f'{m}_std']:.4f} [{per}]"
     for k in ks:
-        parts.append(f"K={k}: minADE {result[f'minADE_{k}']:.4f} minFDE {result[f'minFDE_{k}']:.4f} "
-                     f"ADE@minFDE {result[f'ADE_at_minFDE_{k}']:.4f}")
+        parts.append(f"K={k}: minADE {cell(f'minADE_{k}')} minFDE {cell(f'minFDE_{k}')} "
+                     f"ADE@minFDE {cell(f'ADE_at_minFDE_{k}')}")
     if "nll_inclination" in result:
         parts.append(f"endpoint NLL: inclination {result['nll_inclination']:.4f} uniform "
                      f"{result['nll_uniform']:.4f} nats | nearest of {result['candidates']:.0f} "

@@ -40,7 +40,9 @@ class ModelError(DataError):
 
 
 def manifest() -> dict:
-    """{name: {"dataset", "units", "protocol", "ade", "fde", "bytes", "files": {rel: sha256}}}."""
+    """{name: {"dataset", "units", "protocol", "ade", "fde", "bytes", "files": {rel: sha256}}},
+    plus "ade_std", "fde_std" and "eval_seeds" where the test numbers are over several
+    evaluation keys ("ade" / "fde" are then the means, the stds the sample ones, ddof=1)."""
     return json.loads(_MANIFEST.read_text())
 
 
@@ -143,6 +145,36 @@ def resolve(name_or_path: str | os.PathLike) -> Path:
     return checkout_dir(str(name_or_path)) or fetch(str(name_or_path))
 
 
+def load_checkpoint(name_or_path, cfg_override=None):
+    """(cfg, params, banks, meta) of a shipped model's name, a model directory or a training
+    workdir: the name resolved once (`resolve`), then `load_resolved`."""
+    return load_resolved(resolve(name_or_path), cfg_override)
+
+
+def load_resolved(path: Path, cfg_override=None):
+    """(cfg, params, banks, meta) of the model at `path` (a model dir or a workdir, as
+    `resolve` returns it). The config is the stored one read through `config.from_dict` (older
+    versions upgraded), or `cfg_override`. The banks come without their padding rows
+    (`memory.trim`: the same predictions, less work)."""
+    import functools
+
+    import jax
+
+    from dpiu_jax import checkpoint, memory, model
+    from dpiu_jax import config as config_lib
+    meta = checkpoint.read_model_meta(path)
+    cfg = cfg_override or config_lib.from_dict(meta["config"])
+    like = checkpoint.saved_params_like(path)   # the arrays' own shapes (tests/test_shipped.py)
+    if cfg_override is not None:   # the given config's (an incompatible checkpoint fails to restore)
+        full = jax.eval_shape(functools.partial(model.init_params, cfg=cfg), jax.random.key(0))
+        like = {k: v for k, v in full.items() if k in like}   # older checkpoints hold "disc" too
+    empty = jax.eval_shape(functools.partial(model.empty_banks, cfg, exported=True))
+    params, banks, meta = checkpoint.load_model(path, like, empty, cfg.memory.store_dtype)
+    # host-side decoding and trimming, then one transfer (eager jnp ops would each compile)
+    params, banks = jax.device_put((params, tuple(memory.trim(b) for b in banks)))
+    return cfg, params, banks, meta
+
+
 def table() -> str:
     """The zoo as a Markdown table (what `list` prints)."""
     rows = ["| name | dataset | units | protocol (ADE / FDE) | test ADE / FDE | size (MiB) | cached |",
@@ -150,8 +182,16 @@ def table() -> str:
     for name, e in manifest().items():
         cached = "checkout" if checkout_dir(name) else ("yes" if is_cached(name) else "no")
         rows.append(f"| {name} | {e['dataset']} | {e['units']} | {e['protocol']} | "
-                    f"{e['ade']:.3f} / {e['fde']:.3f} | {e['bytes'] / 2**20:.1f} | {cached} |")
+                    f"{score(e)} | {e['bytes'] / 2**20:.1f} | {cached} |")
     return "\n".join(rows)
+
+
+def score(e: dict) -> str:
+    """A manifest entry's test ADE / FDE: "0.449 ± 0.004 / 0.652 ± 0.008" (mean ± sample std
+    over its evaluation keys), or "0.449 / 0.652" for one key."""
+    if "ade_std" in e:
+        return f"{e['ade']:.3f} ± {e['ade_std']:.3f} / {e['fde']:.3f} ± {e['fde_std']:.3f}"
+    return f"{e['ade']:.3f} / {e['fde']:.3f}"
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -8,7 +8,9 @@
 #               the PRIOR list only: at K = 20 it can only re-order the intentions),
 #   mean ± std over 3 evaluation keys for the headline numbers
 #   (those two without the calibration, which their tables do not use).
-# The "full" row of Table VI is results/models/<d>.json (scripts/evaluate_all.sh, the same command).
+# The "full" row of Table VI is the shipped models' record under the ablations' one key,
+# results/models_key1234/<d>.json (scripts/evaluate_all.sh with KEYS=, the same command);
+# results/models/ holds the five-key records of the headline.
 #   ABLATE="sdd eth hotel univ zara1 zara2" SEEDS="sdd eth hotel univ zara1 zara2 apolloscape" bash scripts/paper_tables.sh [DATA_ROOT]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
@@ -23,6 +25,7 @@ mkdir -p "$OUT"
 if [[ -z "${SKIP_HEADLINE:-}" ]]; then
   PY="$PY" bash scripts/baselines.sh "$ROOT"
   PY="$PY" bash scripts/evaluate_all.sh "$ROOT"
+  OUT=results/models_key1234 KEYS= PY="$PY" bash scripts/evaluate_all.sh "$ROOT"
 fi
 if [[ -z "${SKIP_K:-}" ]]; then
   for d in ${KSETS:-sdd}; do

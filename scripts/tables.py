@@ -4,6 +4,7 @@
   python scripts/tables.py            # print every table
   python scripts/tables.py --readme   # rewrite every <!-- table:NAME --> block, in whichever of
                                       # README.md and docs/*.md holds it (alias: --write)
+  python scripts/tables.py --readme --docs-only   # the same in docs/*.md alone, README.md untouched
 
 Needs the project's environment (.venv/bin/python): Table IV uses dpiu_jax.metrics and
 several tables read configs/.
@@ -35,9 +36,78 @@ def load(pattern):
 
 
 def headline(r, k=20):
-    """The protocol of each benchmark: SDD ADE is FDE-selected (method-notes A12)."""
+    """The protocol of each benchmark: SDD ADE is FDE-selected (method-notes A12). Over several
+    evaluation keys (`evaluate.py --seeds`) the means."""
     ade = r[f"ADE_at_minFDE_{k}"] if r["dataset"] == "sdd" else r[f"minADE_{k}"]
     return ade, r[f"minFDE_{k}"]
+
+
+def eval_keys(r):
+    """The evaluation keys of a record: its eval_seeds (`evaluate.py --seeds`) or its one
+    eval_seed, as a tuple."""
+    return tuple(r["eval_seeds"]) if "eval_seeds" in r else (r.get("eval_seed"),)
+
+
+def shipped(d, like=None):
+    """A shipped model's test record: results/models/<d>.json (scripts/evaluate_all.sh, keys
+    0-4), or, where `like` (a record to set it beside) was evaluated under other keys, the
+    record of the same command under like's one key, results/models_key<key>/<d>.json
+    (`OUT=results/models_key1234 KEYS= bash scripts/evaluate_all.sh`); None if there is none."""
+    paths = [Path(f"results/models/{d}.json")]
+    if like is not None and len(eval_keys(like)) == 1:
+        paths.append(Path(f"results/models_key{eval_keys(like)[0]}/{d}.json"))
+    for p in paths:
+        if p.exists():
+            r = json.loads(p.read_text())
+            if like is None or eval_keys(r) == eval_keys(like):
+                return r
+    return None
+
+
+def shipped_like(others):
+    """{dataset: `shipped(dataset, like=record)`} for the records of `others` that have one."""
+    out = {d: shipped(d, like=r) for d, r in others.items()}
+    return {d: r for d, r in out.items() if r is not None}
+
+
+def headline_per_key(r, k=20):
+    """(ADE, FDE) lists of each evaluation key of a multi-key record, None for one key."""
+    if f"minFDE_{k}_per_key" not in r:
+        return None
+    ade = f"ADE_at_minFDE_{k}" if r["dataset"] == "sdd" else f"minADE_{k}"
+    return r[f"{ade}_per_key"], r[f"minFDE_{k}_per_key"]
+
+
+def _sd(xs):
+    return statistics.stdev(xs) if len(xs) > 1 else 0.0
+
+
+def spread(mean, std=None):
+    """ "mean ± std" (3 decimals) of a metric over evaluation keys, or the value alone."""
+    return f"{mean:.3f}" if std is None else f"{mean:.3f} ± {std:.3f}"
+
+
+def headline_cell(r, k=20):
+    """ "ADE / FDE", each "mean ± sample std" over the record's evaluation keys when it has
+    several (e.g. 0.449 ± 0.004 / 0.652 ± 0.008)."""
+    a, f = headline(r, k)
+    per = headline_per_key(r, k)
+    if per is None:
+        return f"{a:.3f} / {f:.3f}"
+    return f"{spread(a, _sd(per[0]))} / {spread(f, _sd(per[1]))}"
+
+
+def eth_average_cell(recs, k=20):
+    """The ETH-UCY average of the five scenes' headline ADE / FDE; when all five were evaluated
+    under the same several keys, "mean ± sample std" over the keys of the per-key average; the
+    average of the five means, marked "(mixed keys)", where their keys differ."""
+    pers = [headline_per_key(recs[d], k) for d in ETH]
+    same = len({eval_keys(recs[d]) for d in ETH}) == 1
+    if all(pers) and same:
+        avg = [[sum(p[i][j] for p in pers) / 5 for j in range(len(pers[0][i]))] for i in (0, 1)]
+        return " / ".join(spread(statistics.mean(x), _sd(x)) for x in avg)
+    return "{:.3f} / {:.3f}".format(*(sum(headline(recs[d], k)[i] for d in ETH) / 5 for i in (0, 1))) \
+        + ("" if same else " (mixed keys)")
 
 
 def cv_table():
@@ -55,7 +125,7 @@ def cv_table():
 
 def model_table():
     recs, cv = load("models/*.json"), load("baselines/cv_*.json")
-    rows = ["| dataset | units | ADE_20 | FDE_20 | minADE_20 | DPIU paper | MemoNet (must reach) | vs constant velocity (ADE / FDE) | eval s | train s |",
+    rows = ["| dataset | units | ADE_20 | FDE_20 | minADE_20 | DPIU paper | MemoNet (must reach) | vs constant velocity (ADE / FDE) | eval s per key | train s |",
             "|---|---|---:|---:|---:|---|---|---|---:|---:|"]
     for d in DATASETS:
         if d not in recs:
@@ -66,12 +136,13 @@ def model_table():
         c = cv.get(d)
         rel = f"{100 * (a / c['minADE_1'] - 1):+.0f}% / {100 * (f / c['minFDE_1'] - 1):+.0f}%" if c else ""
         tsec = sum((r.get("trained_seconds") or {}).values())
-        rows.append(f"| {d} | {r['units']} | {a:.3f} | {f:.3f} | {r['minADE_20']:.3f} | {PAPER[d][0]}/{PAPER[d][1]} | "
-                    f"{'/'.join(map(str, MEMONET.get(d, ('-', '-'))))} | {rel} | {r['seconds']:.1f} | {tsec:.0f} |")
+        cells = headline_cell(r).replace(" / ", " | ")
+        mina = spread(r["minADE_20"], r.get("minADE_20_std"))
+        rows.append(f"| {d} | {r['units']} | {cells} | {mina} | {PAPER[d][0]}/{PAPER[d][1]} | "
+                    f"{'/'.join(map(str, MEMONET.get(d, ('-', '-'))))} | {rel} | {r['seconds'] / len(eval_keys(r)):.1f} | {tsec:.0f} |")
     if all(d in recs for d in ETH):
-        a = sum(headline(recs[d])[0] for d in ETH) / 5
-        f = sum(headline(recs[d])[1] for d in ETH) / 5
-        rows.append(f"| ETH-UCY average | m | {a:.3f} | {f:.3f} | | 0.18/0.32 | 0.21/0.35 | | | |")
+        avg = eth_average_cell(recs).replace(" / ", " | ")
+        rows.append(f"| ETH-UCY average | m | {avg} | | 0.18/0.32 | 0.21/0.35 | | | |")
     return "\n".join(rows)
 
 
@@ -122,9 +193,17 @@ def k_all_table():
     return "\n".join(rows)
 
 
-def _ablation_path(key, d):
-    """The full model's row is its headline evaluation (the same command)."""
-    return Path(f"results/models/{d}.json") if key == "full" else Path(f"results/paper/ablation_{key}_{d}.json")
+ABLATIONS = ("no_multiscale", "no_inclination", "no_dropout", "no_prior")
+
+
+def _ablation_record(key, d):
+    """results/paper/ablation_<key>_<d>.json; the full model's row is its headline evaluation
+    (the same command) under the ablation runs' keys (`shipped`)."""
+    if key != "full":
+        p = Path(f"results/paper/ablation_{key}_{d}.json")
+        return json.loads(p.read_text()) if p.exists() else None
+    like = next((r for r in (_ablation_record(v, d) for v in ABLATIONS) if r), None)
+    return shipped(d, like)
 
 
 def ablation_table():
@@ -141,18 +220,16 @@ def ablation_table():
         cells = []
         for d in ("sdd", "eth_ucy"):
             if d == "sdd":
-                p = _ablation_path(key, "sdd")
-                if p.exists():
-                    r = json.loads(p.read_text())
+                r = _ablation_record(key, "sdd")
+                if r:
                     a, f = headline(r)
                     cells += [f"{a:.2f}", f"{f:.2f}"]
                     any_ = True
                 else:
                     cells += ["", ""]
             else:
-                ps = [p for p in (_ablation_path(key, e) for e in ETH) if p.exists()]
-                if ps:
-                    rs = [json.loads(p.read_text()) for p in ps]
+                rs = [r for r in (_ablation_record(key, e) for e in ETH) if r]
+                if rs:
                     n = len(rs)
                     tag = "" if n == 5 else f" ({'+'.join(r['dataset'] for r in rs)})"
                     cells += [f"{sum(x['minADE_20'] for x in rs) / n:.3f}{tag}", f"{sum(x['minFDE_20'] for x in rs) / n:.3f}"]
@@ -175,7 +252,7 @@ def ablation_retrained_table():
     for d in DATASETS:
         if not any(P.glob(f"retrained_*_{d}.json")):
             continue
-        full, full_val = rd(Path(f"results/models/{d}.json")), rd(P / f"ablation_full_{d}_val.json")
+        full, full_val = _ablation_record("full", d), rd(P / f"ablation_full_{d}_val.json")
         rows.append(f"| {d} ({(full or {}).get('units', '')}) | full DPIU (shipped) | {pair(full)} | | "
                     f"{fde(full_val)} |")
         for key, label in (("no_multiscale", "without multiscale"),
@@ -221,14 +298,15 @@ def train_seeds_table():
     rows = ["| dataset | training seeds | ADE_20 mean ± std | FDE_20 mean ± std | per seed (ADE / FDE) |",
             "|---|---|---|---|---|"]
     found = False
-    models = {**load("models/*.json"), **load("models_short/*.json")}
+    short = load("models_short/*.json")
     for d in DATASETS:
         ps = sorted(Path("results/train_seeds").glob(f"{d}_seed*.json"))
-        if not ps or d not in models:
+        others = [(int(p.stem.split("_seed")[1]), json.loads(p.read_text())) for p in ps]
+        model_rec = short.get(d) or (shipped(d, like=others[0][1]) if others else None)
+        if not ps or model_rec is None:
             continue
         found = True
-        shipped = configs.load(d).train.seed
-        rs = [(shipped, models[d])] + [(int(p.stem.split("_seed")[1]), json.loads(p.read_text())) for p in ps]
+        rs = [(configs.load(d).train.seed, model_rec)] + others
         a, f, cells = _spread([r for _, r in rs])
         per = ", ".join(f"{s}: {x:.3f} / {y:.3f}" for (s, _), x, y in zip(rs, a, f))
         rows.append(f"| {d} | {len(rs)} | {cells} | {per} |")
@@ -237,8 +315,8 @@ def train_seeds_table():
 
 def tried_table():
     """The first trained checkpoints (results/train_logs/previous/) against the shipped ones
-    (results/models/), test split, K = 20."""
-    cur = load("models/*.json")
+    under the same key (`shipped`), test split, K = 20."""
+    cur = shipped_like(load("train_logs/previous/*.json"))
     rows = ["| dataset | first checkpoints: ADE_20 / FDE_20 | shipped: ADE_20 / FDE_20 | change | MemoNet |",
             "|---|---|---|---|---|"]
     found = False
@@ -337,8 +415,9 @@ def kinematic_table():
 def kinematic_test_table():
     """Test, K = 20: the shipped models with the generator's trajectories alone (w = 0,
     results/explore/kinematic/test_w0/, a record of the change, chosen nothing) and with their
-    kinematic weight (results/models/)."""
-    before, after = load("explore/kinematic/test_w0/*.json"), load("models/*.json")
+    kinematic weight under the same keys (`shipped`)."""
+    before = load("explore/kinematic/test_w0/*.json")
+    after = shipped_like(before)
     if not before:
         return "(not generated yet: OUT=results/explore/kinematic/test_w0 SET=model.kinematic_weight=0.0 bash scripts/evaluate_all.sh)"
     from dpiu_jax import configs
@@ -514,27 +593,56 @@ def bench_table():
 
 
 def headline_table():
-    """The README's one table: the shipped models (results/models/) beside the DPIU and MemoNet
-    papers and constant velocity (results/baselines/); test splits."""
+    """The README's one table: the shipped models (results/models/, mean ± sample std over
+    their evaluation keys) beside the DPIU and MemoNet papers and constant velocity
+    (results/baselines/); test splits."""
     recs, cv = load("models/*.json"), load("baselines/cv_*.json")
     rows = ["| dataset | units | test agents | dpiu-jax, shipped model | DPIU paper | MemoNet paper "
-            "| constant velocity, K = 1 |",
-            "|---|---|---:|---|---|---|---|"]
+            "| constant velocity, K = 1 | training, 2 CPU cores (min) |",
+            "|---|---|---:|---|---|---|---|---:|"]
     pair = lambda af: f"{af[0]:.2f} / {af[1]:.2f}"
-    fmt = lambda r: "{:.3f} / {:.3f}".format(*headline(r))
+    fmt = headline_cell
     for d in DATASETS:
         r, c = recs.get(d), cv.get(d)
         n = r["n"] if r else (c["n"] if c else "")
         units = (r or c or {}).get("units", "")
         cvc = f"{c['minADE_1']:.3f} / {c['minFDE_1']:.3f}" if c else "-"
+        tmin = sum((r or {}).get("trained_seconds", {}).values()) / 60   # the model's metadata
         rows.append(f"| {d} | {units} | {n} | {fmt(r) if r else 'not evaluated yet'} | {pair(PAPER[d])} | "
-                    f"{pair(MEMONET[d]) if d in MEMONET else '-'} | {cvc} |")
+                    f"{pair(MEMONET[d]) if d in MEMONET else '-'} | {cvc} | {f'{tmin:.0f}' if tmin else '-'} |")
     if all(d in recs for d in ETH):
-        avg = "{:.3f} / {:.3f}".format(*(sum(headline(recs[d])[i] for d in ETH) / 5 for i in (0, 1)))
+        avg = eth_average_cell(recs)
         cva = (f"{sum(cv[d]['minADE_1'] for d in ETH) / 5:.3f} / {sum(cv[d]['minFDE_1'] for d in ETH) / 5:.3f}"
                if all(d in cv for d in ETH) else "-")
-        rows.append(f"| ETH-UCY average | m | | {avg} | 0.18 / 0.32 | 0.21 / 0.35 | {cva} |")
+        rows.append(f"| ETH-UCY average | m | | {avg} | 0.18 / 0.32 | 0.21 / 0.35 | {cva} | |")
     return "\n".join(rows)
+
+
+def reproduce_table():
+    """Shipped models beside their from-scratch reproductions (scripts/reproduce.sh:
+    results/reproduce/<run>_{val,test}.json, shipped_<d>_{val,test}.json, <run>_train.log's
+    wall time), validation and test, K = 20, mean ± std over the evaluation keys."""
+    P = Path("results/reproduce")
+    rows = ["| dataset | model | validation ADE / FDE | test ADE / FDE | training (min, 2 cores) |",
+            "|---|---|---|---|---:|"]
+    rd = lambda p: json.loads(p.read_text()) if p.exists() else None   # noqa: E731
+    for d in DATASETS:
+        runs = sorted(p.name[:-len("_test.json")] for p in P.glob("*_test.json")
+                      if not p.name.startswith("shipped_")
+                      and (rd(p) or {}).get("dataset") == d)
+        if not runs:
+            continue
+        ship = [rd(P / f"shipped_{d}_{s}.json") for s in ("val", "test")]
+        rows.append(f"| {d} | shipped | " + " | ".join(headline_cell(r) if r else "-" for r in ship)
+                    + f" | {sum((ship[1] or {}).get('trained_seconds', {}).values()) / 60:.0f} |")
+        for run in runs:
+            got = [rd(P / f"{run}_{s}.json") for s in ("val", "test")]
+            log = P / f"{run}_train.log"
+            wall = re.findall(r"\[wall\] \S+ trained in (\d+) s", log.read_text()) if log.exists() else []
+            mins = f"{int(wall[-1]) / 60:.0f}" if wall else "-"
+            rows.append(f"| | `{run}` (from scratch) | " + " | ".join(headline_cell(r) if r else "-" for r in got)
+                        + f" | {mins} |")
+    return "\n".join(rows) if len(rows) > 2 else "(not generated yet: bash scripts/reproduce.sh DATA sdd ...)"
 
 
 def _bench(path):
@@ -598,8 +706,10 @@ def profile_table():
 
 
 def _side_by_side(other_dir, other_label, missing, label="shipped, results/models/"):
-    """The headline metrics of results/<other_dir>/ beside results/models/ and the change."""
-    base, other = load("models/*.json"), load(f"{other_dir}/*.json")
+    """The headline metrics of results/<other_dir>/ beside the shipped models' under the same
+    keys (`shipped`) and the change."""
+    other = load(f"{other_dir}/*.json")
+    base = shipped_like(other)
     if not other:
         return f"(not generated yet: {missing})"
     rows = [f"| dataset | {label}, ADE / FDE | {other_label}, ADE / FDE | change ADE / FDE |",
@@ -621,13 +731,15 @@ def py312_table():
 
 def zoo_table():
     """The shipped models as `python -m dpiu_jax.models list` names them (the package's
-    manifest, dpiu_jax/models.json), without the cache column."""
+    manifest, dpiu_jax/models.json; mean ± sample std over the evaluation keys where it has
+    them), without the cache column."""
     zoo = json.loads(Path("dpiu_jax/models.json").read_text())
+    from dpiu_jax.models import score
     rows = ["| name | dataset | units | ADE / FDE protocol | test ADE / FDE | size (MiB) |",
             "|---|---|---|---|---|---:|"]
     for name, e in zoo.items():
         rows.append(f"| `{name}` | {e['dataset']} | {e['units']} | {e['protocol']} | "
-                    f"{e['ade']:.3f} / {e['fde']:.3f} | {e['bytes'] / 2**20:.1f} |")
+                    f"{score(e)} | {e['bytes'] / 2**20:.1f} |")
     return "\n".join(rows)
 
 
@@ -637,7 +749,9 @@ def calibration_table():
     evaluate.py): the true endpoint's NLL under the candidates weighted by p and uniformly
     (one kernel width, fitted on validation), and the two oracles; on validation also
     minFDE_20 with the inclination off (results/calibration/<d>_val_uniform.json)."""
-    val, test = load("calibration/*_val.json"), load("models/*.json")
+    val = load("calibration/*_val.json")
+    test = {d: shipped(d, like=val.get(d)) for d in DATASETS}
+    test = {d: r for d, r in test.items() if r is not None}
     uniform = load("calibration/*_val_uniform.json")
     if not any("nll_inclination" in r for r in test.values()):
         return "(not generated yet: bash scripts/calibration.sh)"
@@ -802,12 +916,19 @@ def _before_after():
         runs.setdefault(d, {}).setdefault("before", {})[name] = json.loads(f.read_text())
     for d, sides in runs.items():
         after = {}
+        like = next(iter(sides["before"].values()))
         for name, path in (("val", f"results/calibration/{d}_val.json"),
-                           ("whole", f"results/models/{d}.json"),   # Table VI's full row
-                           ("test", f"results/paper/{d}_k.json"), ("test", f"results/models/{d}.json"),
+                           ("whole", "shipped"),   # Table VI's full row
+                           ("test", f"results/paper/{d}_k.json"), ("test", "shipped"),
                            *((p, f"results/paper/ablation_{p}_{d}.json")
                              for p in ("no_inclination", "no_dropout", "no_multiscale"))):
-            if name not in after and Path(path).exists():
+            if name in after:
+                continue
+            if path == "shipped":      # the shipped model's test record under the before runs' keys
+                r = shipped(d, like)
+                if r is not None:
+                    after[name] = r
+            elif Path(path).exists():
                 after[name] = json.loads(Path(path).read_text())
         sides["after"] = after
     order = ["eth", "hotel", "univ", "zara1", "zara2", "sdd", "apolloscape"]
@@ -1027,7 +1148,7 @@ def chain_table():
     return "\n".join(rows)
 
 
-TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_table, "ablation": ablation_table,
+TABLES = {"reproduce": reproduce_table, "cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_table, "ablation": ablation_table,
           "ablation_retrained": ablation_retrained_table,
           "seeds": seeds_table, "train_seeds": train_seeds_table, "tried": tried_table,
           "bench": bench_table, "bank": bank_table, "selection": selection_table,
@@ -1044,19 +1165,21 @@ TABLES = {"cv": cv_table, "models": model_table, "k": k_table, "k_all": k_all_ta
           "kinematic_test": kinematic_test_table}
 
 
-def doc_files():
-    """The files that may hold table markers: README.md and docs/*.md."""
-    return [Path("README.md")] + sorted(Path("docs").glob("*.md"))
+def doc_files(readme=True):
+    """The files that may hold table markers: README.md (unless not `readme`) and docs/*.md."""
+    return [Path("README.md")] * readme + sorted(Path("docs").glob("*.md"))
 
 
 def main():
     if "--readme" in sys.argv or "--write" in sys.argv:
-        files = {p: p.read_text() for p in doc_files() if p.exists()}
+        files = {p: p.read_text() for p in doc_files("--docs-only" not in sys.argv) if p.exists()}
         for name, fn in TABLES.items():
             pat = re.compile(rf"(<!-- table:{name} -->)\n.*?(<!-- /table:{name} -->)", re.S)
             holders = [p for p, text in files.items() if pat.search(text)]
             if not holders:
-                print(f"tables.py: no <!-- table:{name} --> block in README.md or docs/*.md", file=sys.stderr)
+                if "--docs-only" not in sys.argv:
+                    print(f"tables.py: no <!-- table:{name} --> block in README.md or docs/*.md",
+                          file=sys.stderr)
                 continue
             table = fn()
             for p in holders:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Train every dataset in turn (each run resumes where it stopped), ship the exported model
-# under checkpoints/<dataset>/ and evaluate it with the README's command.
+# under checkpoints/<dataset>/ and evaluate it with the README's command (evaluate_all.sh's keys).
 #   bash scripts/train_all.sh [DATA_ROOT] [datasets...]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
@@ -14,5 +14,6 @@ for d in $SETS; do
       2>&1 | grep -v -e '^WARNING:absl' | tee -a "results/train_logs/$d.log"
   echo "[wall] $d trained in $(( $(date +%s) - start )) s on $(nproc) cores" | tee -a "results/train_logs/$d.log"
   rm -rf "checkpoints/$d" && mkdir -p checkpoints && cp -r "runs/$d/model" "checkpoints/$d"
-  evaluate_to "$d" "checkpoints/$d" "results/models/$d"
+  # shellcheck disable=SC2046,SC2086
+  evaluate_to "$d" "checkpoints/$d" "results/models/$d" $(key_args $SHIPPED_KEYS)
 done

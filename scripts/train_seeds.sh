@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Variation over training seeds: train each dataset again with other `train.seed`s (each in
 # its own workdir runs/<d>_seed<s>, resumable) and evaluate it on the test split with the
-# README's command -> results/train_seeds/<d>_seed<s>.{json,txt}. The shipped checkpoint
-# (results/models/<d>.json) is the third seed of the README's mean ± std.
+# README's command under the one key 1234 -> results/train_seeds/<d>_seed<s>.{json,txt}. The
+# shipped checkpoint under the same key (results/models_short/ or results/models_key1234/<d>.json)
+# is the third seed of the mean ± std over training seeds.
 #   SEEDS="2 3" bash scripts/train_seeds.sh [DATA_ROOT] [datasets...]
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}

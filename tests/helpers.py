@@ -22,6 +22,23 @@ def tiny_config():
     return configs.load("test")
 
 
+def random_model(cfg=None, seed: int = 0):
+    """(cfg, params, banks): the tiny test config (or `cfg`) with random parameters (shapes from
+    eval_shape: no eager init) and random full banks, for tests that need no training."""
+    import jax
+
+    from dpiu_jax import memory, model
+    cfg = cfg or tiny_config()
+    rng = np.random.default_rng(seed)
+    shapes = jax.eval_shape(lambda key: model.init_params(key, cfg), jax.random.key(0))
+    params = jax.tree.map(lambda s: rng.normal(0, 0.3, s.shape).astype(s.dtype), shapes)
+    f, cap = cfg.model.feat_dim, cfg.memory.capacity
+    banks = tuple(memory.Bank(*(rng.normal(0, 1, (cap, d)).astype(np.float32)
+                                for d in (2 * f, f, 2, 2)), np.ones(cap, bool))
+                  for _ in cfg.model.windows)
+    return cfg, params, banks
+
+
 def random_batch(rng: np.random.Generator, b=5, n=4, t_obs=8, t_pred=12, n_valid=None) -> Batch:
     steps = rng.normal(0.4, 0.1, (b, 1, 2)) + rng.normal(0, 0.05, (b, t_obs + t_pred, 2))
     traj = np.cumsum(steps, 1) + rng.uniform(-5, 5, (b, 1, 2))
