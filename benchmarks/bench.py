@@ -300,9 +300,8 @@ def training_config(cfg, dataset: str):
     from dpiu_jax import config as config_lib
     from dpiu_jax.cli import load_config
     ds = load_config(dataset)
-    return config_lib.replace(cfg, **{"model.nbr_fraction": ds.model.nbr_fraction,
-                                      "model.pair_fraction": ds.model.pair_fraction},
-                          train=ds.train)
+    return config_lib.replace(cfg, **{"model.nbr_fraction": ds.model.nbr_fraction},
+                              train=ds.train)
 
 
 def bench_train(cfg, params, banks, train_samples, steps):
@@ -469,7 +468,7 @@ def main(argv=None):
 
     import jax
 
-    from dpiu_jax import evaluation
+    from dpiu_jax import evaluation, models
     from dpiu_jax.data import load_split
     from dpiu_jax.predictor import Predictor
 
@@ -480,7 +479,7 @@ def main(argv=None):
     train_steps = 2 if quick else 10
     sizes = [1_000, 10_000] if quick else [1_000, 10_000, 100_000, 1_000_000]
 
-    cfg, params, banks, meta = evaluation.load_checkpoint(args.checkpoint)
+    cfg, params, banks, meta = models.load_checkpoint(args.checkpoint)
     if cfg.data.dataset != args.dataset:
         print(f"warning: the checkpoint was trained on {cfg.data.dataset!r}, benchmarking on "
               f"{args.dataset!r}", file=sys.stderr)

@@ -26,8 +26,12 @@ import json, sys, time
 sys.path.insert(0, sys.argv[1])
 import jax, numpy as np
 from dpiu_jax import evaluation
+try:                                   # where the loader lives (older checkouts: evaluation)
+    from dpiu_jax.models import load_checkpoint
+except ImportError:
+    from dpiu_jax.evaluation import load_checkpoint
 from dpiu_jax.data import load_split
-cfg, params, banks, _ = evaluation.load_checkpoint(sys.argv[2])
+cfg, params, banks, _ = load_checkpoint(sys.argv[2])
 samples = load_split(cfg.data.dataset, "test", sys.argv[3], cfg.data)
 k = min(20, cfg.intent.num_intentions)
 _, seconds = evaluation.predict_split(cfg, params, banks, samples, k)

@@ -55,7 +55,7 @@ def main():
 
     from dpiu_jax import intent, model, selection
     from dpiu_jax.data import iterate_batches, load_split
-    from dpiu_jax.evaluation import load_checkpoint
+    from dpiu_jax.models import load_checkpoint
 
     record = collections.defaultdict(list)
     intent.kmeans = counting_kmeans("intent", record)

@@ -117,7 +117,7 @@ def main(argv=None):
     import jax
 
     from dpiu_jax.data import batch_from_samples, load_split
-    from dpiu_jax.evaluation import load_checkpoint
+    from dpiu_jax.models import load_checkpoint
     cfg, params, banks, _ = load_checkpoint(args.checkpoint)
     samples = load_split(cfg.data.dataset, args.split, args.data_root, cfg.data)
     out = {"checkpoint": args.checkpoint, "dataset": cfg.data.dataset, "calls": args.calls,

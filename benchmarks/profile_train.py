@@ -3,9 +3,8 @@
     python benchmarks/profile_train.py --json results/profile/train_pieces.json
 
 Random inputs of SDD's shapes (batch 256, 8 neighbours, 12 % of them valid, feature width 32):
-the social encoder of each window dense, with packed neighbours, and with packed neighbours
-and packed pairs (SDD's settings); its trajectory GRU alone over
-all nine nodes; the message part alone (the node encoder replaced by a constant); the whole
+the social encoder of each window dense and with packed neighbours (SDD's setting); its
+trajectory GRU alone over all nine nodes; the message part alone (the node encoder replaced by a constant); the whole
 autoencoder loss of the window with SDD's settings, and the same without the social encoder. Each is `jax.grad` of the summed squared output, jitted, median of 20
 calls after one warm-up. Run it with nothing else on the machine.
 """
@@ -43,9 +42,7 @@ def main(argv=None):
         p = E.SocialEncoder(F, C, 1).init(key, past, nbr, mask)
         row = {}
         for name, mod in (("fused", E.SocialEncoder(F, C, 1)),
-                          ("fused_packed_0.25", E.SocialEncoder(F, C, 1, nbr_fraction=0.25)),
-                          ("fused_packed_0.25_pairs_0.125",
-                           E.SocialEncoder(F, C, 1, nbr_fraction=0.25, pair_fraction=0.125))):
+                          ("fused_packed_0.25", E.SocialEncoder(F, C, 1, nbr_fraction=0.25))):
             g = jax.jit(jax.grad(lambda p, m=mod: (m.apply(p, past, nbr, mask) ** 2).sum()))
             row[f"social_{name}_ms"] = median_ms(g, p)
         x = jax.random.normal(key, (B * (N + 1), t, C))
@@ -61,8 +58,7 @@ def main(argv=None):
             E.st_encode = orig
         # the whole autoencoder loss of this window (SDD's encoder settings), then without its
         # social encoder (replaced by zeros): what the rest of the network costs
-        net = IntentionNet(window=t, feat_dim=F, conv_channels=C, nbr_fraction=0.25,
-                           pair_fraction=0.125)
+        net = IntentionNet(window=t, feat_dim=F, conv_channels=C, nbr_fraction=0.25)
         fut = jax.random.normal(jax.random.key(3), (B, 2, 2))
         pn = net.init(key, past, nbr, mask, fut)
 

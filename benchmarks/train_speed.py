@@ -28,9 +28,13 @@ except ImportError:
     sys.path.insert(0, sys.argv[1] + "/benchmarks")
     import bench
 from dpiu_jax import evaluation
+try:                                   # where the loader lives (older checkouts: evaluation)
+    from dpiu_jax.models import load_checkpoint
+except ImportError:
+    from dpiu_jax.evaluation import load_checkpoint
 from dpiu_jax.data import load_split
 from dpiu_jax.train import loop
-cfg, params, _, _ = evaluation.load_checkpoint(sys.argv[2])
+cfg, params, _, _ = load_checkpoint(sys.argv[2])
 if hasattr(bench, "training_config"):               # newer code: the dataset config's settings
     cfg = bench.training_config(cfg, cfg.data.dataset)
 train = load_split(cfg.data.dataset, "train", sys.argv[3], cfg.data)

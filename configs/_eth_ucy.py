@@ -71,15 +71,13 @@ def eth_ucy_config(scene: str) -> Config:
     chained = scene in CHAINED
     return Config(
         name=scene,
-        data=DataConfig(dataset=scene, t_obs=8, t_pred=12, max_neighbors=8, augment_rotate=False,
-                        **SCENE[scene]),
+        data=DataConfig(dataset=scene, t_obs=8, t_pred=12, max_neighbors=8, **SCENE[scene]),
         model=ModelConfig(kinematic_weight=KINEMATIC[scene],
                           **(dict(addresser="scaled", candidate_hidden=(64, 64)) if chained else {})),
         memory=MemoryConfig(theta_his=0.02, theta_des=0.02, capacity=32768, store_dtype="int8",
                             **EXPORT.get(scene, {})),
         intent=IntentConfig(**{**dict(num_retrieved=(320, 400, 480), prefilter=(400, 500, 600),
-                                      kde_bandwidth=0.3, literal_bandwidth=0.05,
-                                      cover_rank_k=COVER_RANK_K),
+                                      kde_bandwidth=0.3, cover_rank_k=COVER_RANK_K),
                                **INTENT.get(scene, {})}),
         train=TrainConfig(seed=1, batch_size=256, lr_schedule="cosine",
                           addr_label_thresh=1.0, dest_noise=0.05, ckpt_every_steps=200,

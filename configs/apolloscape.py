@@ -17,8 +17,7 @@ def get_config():
                           candidate_hidden=(64, 64)),
         memory=MemoryConfig(theta_his=1.0, theta_des=1.0, capacity=8192),
         intent=IntentConfig(num_retrieved=(240, 300, 360), prefilter=(300, 375, 450),
-                            kde_bandwidth=1.0, literal_bandwidth=0.05,
-                            cover_rank_k=COVER_RANK_K),
+                            kde_bandwidth=1.0, cover_rank_k=COVER_RANK_K),
         # ETH-UCY's long schedule (no MemoNet schedule exists for ApolloScape; its 21,819
         # training samples are of ETH-UCY's size), then the chain stage in two runs of the
         # likelihood, each epoch kept on the whole validation split with the agents of the

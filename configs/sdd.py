@@ -56,8 +56,8 @@ def get_config():
         # +0.1 % against 8 restarts of 10, over five evaluation keys
         # (results/selection/sdd_fewer*.jsonl, sdd_restarts*.jsonl; docs/performance.md)
         intent=IntentConfig(num_retrieved=(60, 90, 120), prefilter=(100, 120, 150),
-                            kde_bandwidth=0.75, literal_bandwidth=0.05,
-                            selection_restarts=4, kmeans_iters=6, cover_rank_k=COVER_RANK_K),
+                            kde_bandwidth=0.75, selection_restarts=4, kmeans_iters=6,
+                            cover_rank_k=COVER_RANK_K),
         train=TrainConfig(seed=0, batch_size=256, addr_batch_size=1024, lr_schedule="cosine",
                           addr_label_thresh=4.0, dest_noise=0.25, ckpt_every_steps=200,
                           chain=CHAIN, chain_holdout="scene_time", **LONG_SCHEDULE),

@@ -20,18 +20,13 @@ class ScaleConfig:
       kind: 'none' | 'divide' | 'minus' | 'constant'.
       threshold: scales below this stay 1 ('divide' / 'minus').
       value: the divisor ('divide'), the subtrahend ('minus') or the constant ('constant').
-      memonet_output: inference only. Multiply the predictions by the scale once more, which
-        reproduces MemoNet's released ETH handling: there the training target is *not*
-        divided by the scale while the inputs are, and test predictions are multiplied by it.
-        This project trains with the symmetric normalisation (target divided too), and since
-        the scale is a function of the inputs, MemoNet's network equals ours times the scale
-        (g = s·f), so its world output is s²·f. For univ (constant 0.8) this shrinks every
-        prediction to 80 %.
+
+    Inputs and targets are both divided by the scale and predictions multiplied by it once
+    (MemoNet divides the inputs only and multiplies its predictions, docs/paper-readings.md).
     """
     kind: str = "none"
     threshold: float = 0.0
     value: float = 1.0
-    memonet_output: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,10 +40,14 @@ class DataConfig:
       rotate: rotate each sample so its first observed point lies on +x (method-notes §1.2).
       scale: the speed-scale rule.
       augment_reverse: add time-reversed copies of the training samples (MemoNet SDD).
-      augment_rotate: random rotation of training batches.
       sdd_dist_thresh: PECNet/MemoNet grouping distance in pixels.
-      val_fraction: SDD only: part of the train scenes held out for validation.
       synthetic_*: size of the built-in synthetic dataset.
+      tracks_fps: > 0: the data are your own track files (`data.tracks`, docs/own-data.md)
+        at this frame rate, in the folder given as the data root, resampled to the time step
+        of `dataset` (`data.STEP_SECONDS`), whose units the model works in; 0: the benchmark.
+      tracks_units: what the track files' x, y are in: 'm' or 'px'.
+      tracks_px_per_m: pixels per meter, for px files and a meter model (or the reverse);
+        0: none given.
     """
     dataset: str = "synthetic"
     t_obs: int = 8
@@ -57,11 +56,12 @@ class DataConfig:
     rotate: bool = False
     scale: ScaleConfig = ScaleConfig()
     augment_reverse: bool = False
-    augment_rotate: bool = False
     sdd_dist_thresh: float = 100.0
-    val_fraction: float = 0.1
     synthetic_scenes: int = 120
     synthetic_agents: int = 6
+    tracks_fps: float = 0.0
+    tracks_units: str = "m"
+    tracks_px_per_m: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,13 +85,12 @@ class ModelConfig:
         plus w x the constant-acceleration path from the last observed velocity to its
         intention (`model.kinematic_path`); 0 = the generator alone (the paper). The
         endpoints, hence FDE, do not change.
-      two_stage: the residual second decoding stage of MemoNet's intent decoder.
       nbr_fraction: the social encoder runs its trajectory encoder on at
         most ceil(nbr_fraction x B x N) valid neighbours of a batch, packed (a batch with more
         takes the dense path; the same outputs either way); 0 = on every neighbour slot.
-      pair_fraction: the social encoder's all-pairs edge MLP runs on at
-        most ceil(pair_fraction x B x (N+1)^2) valid (target or neighbour) pairs, packed, with
-        the same dense fallback; 0 = on every pair.
+
+    The intent decoder always has MemoNet's residual second decoding stage
+    (`nn.intention.IntentionNet`).
     """
     windows: tuple[int, ...] = (8, 6, 4)
     feat_dim: int = 32
@@ -106,9 +105,7 @@ class ModelConfig:
     dest_embed: int = 16
     disc_hidden: int = 64
     kinematic_weight: float = 0.0
-    two_stage: bool = True
     nbr_fraction: float = 0.0
-    pair_fraction: float = 0.0
 
     def __post_init__(self):
         if not 0.0 <= self.kinematic_weight <= 1.0:
@@ -147,72 +144,47 @@ class IntentConfig:
       num_retrieved: L^r, coarse intentions per scale (SDD 120/180/240).
       prefilter: raw-cosine candidates per scale before the addresser re-ranks (A4).
       keep_frac: coarse-intention dropout, keep the top floor(keep_frac * L^r) by score (A6).
-      omega: per-scale weights ω^r (0.8, 0.7, 0.6).
-      omega_in_merge: apply ω^r to the scores in the merge (eq. 12, A7).
-      omega_in_prior: apply ω^r to the cluster masses of the prior (eq. 18).
-      beta: soft-argmax temperature (eq. 14).
-      soft_argmax_mode: 'spatial' (recommended) or 'literal' (softmax of the probabilities, A8).
+      omega: per-scale weights ω^r (0.8, 0.7, 0.6), applied to the scores in the merge of eq. 12
+        (A7: coarse intentions of identical coordinates become one, their scores summed) and
+        to the cluster masses of the prior (eq. 18).
+      beta: temperature of the spatial soft-argmax (eq. 14, A8).
       num_intentions: K_e, intentions before the final top-K_p.
       num_clusters: K_c^r per scale for the prior (eq. 17).
       kmeans_iters: fixed Lloyd iterations.
-      prior_mode: 'spatial' (recommended, A9) or 'literal' (1-D KDE over cluster scores, eq. 19).
-      kde_bandwidth: h of the spatial prior in data units (normalised coordinates).
-      literal_bandwidth: h of the literal 1-D score KDE.
-      zeta, eta: tempering exponents of p_int and p_pri (A10); temper=False means eq. 21 literally.
+      kde_bandwidth: h of the spatial prior (A9) in data units (normalised coordinates).
+      zeta, eta: tempering exponents of p_int and p_pri (A10): p_final ∝ p_int^zeta p_pri^eta.
       Ablation switches, the rows of the paper's Table VI (all True in the full model):
         use_multiscale: the three scales of eq. 12 (False: the longest window alone).
         use_inclination: eq. 13's softmax of the scores (False: uniform weights).
         use_dropout: A6's dropout of the lowest-scored coarse intentions (False: keep all L^r).
         use_prior: the eq. 17-21 KDE prior (False: the probabilities are p_int alone).
-      merge_eps: coarse intentions closer than this are merged in eq. 12 (0 = exact duplicates only).
-      dropout_threshold: dropout by inclination after eq. 13 (0: off): a merged candidate whose
-        p is below this times the uniform weight 1/N is dropped and p renormalised (the most
-        inclined candidate always stays); with use_dropout False it replaces the count.
       selection: how eq. 15-16 picks the K_e - 1 centres (`selection.METHODS`): 'kmeans' (the
-        paper), 'kmedians' or 'facility' (aimed at the expected nearest distance, minFDE).
-      selection_restarts: seeds tried by the random selections, the lowest objective kept.
-      selection_power: eq. 15-16 place the centres by the weights p^a (1: p, the paper;
-        0: uniform over p's support, so p acts only through the dropout and the masses);
-        the masses of eq. 16 stay the sums of p over each centre's nearest candidates.
+        paper) or 'facility' (aimed at the expected nearest distance, minFDE).
+      selection_restarts: k-means++ seeds 'kmeans' tries, the lowest objective kept.
       temperature: the inclination softmax of eq. 13 runs on scores / temperature.
-      soft_argmax_first_k: when K_p <= this, the soft-argmax point of eq. 14 (the best single
-        L2 guess) takes the first of the K_p places and the most probable others follow, so it
-        is kept even when its probability p_max ~ 1/N ranks it last (0: never; K_e: always,
-        which at K_p = K_e returns the same set).
       cover_rank_k: when K_p <= this (and K_p < K_e), the K_p of the K_e intentions are chosen
         for coverage instead of by probability: greedily, each the one that lowers the
         p-weighted candidates' expected distance to their nearest chosen intention most
-        (`selection.greedy_cover`), then ordered by probability (0: never). Where both
-        apply it overrides `soft_argmax_first_k`.
+        (`selection.greedy_cover`), then ordered by probability (0: never).
     """
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
     keep_frac: float = 0.8
     omega: tuple[float, ...] = (0.8, 0.7, 0.6)
-    omega_in_merge: bool = True
-    omega_in_prior: bool = True
     beta: float = 1.0
-    soft_argmax_mode: str = "spatial"
     num_intentions: int = 20
     num_clusters: tuple[int, ...] = (20, 25, 30)
     kmeans_iters: int = 10
-    prior_mode: str = "spatial"
     kde_bandwidth: float = 15.0
-    literal_bandwidth: float = 0.05
     zeta: float = 0.8
     eta: float = 0.75
-    temper: bool = True
     use_multiscale: bool = True
     use_inclination: bool = True
     use_dropout: bool = True
     use_prior: bool = True
-    merge_eps: float = 0.0
-    dropout_threshold: float = 0.0
     selection: str = "kmeans"
     selection_restarts: int = 1
-    selection_power: float = 1.0
     temperature: float = 1.0
-    soft_argmax_first_k: int = 0
     cover_rank_k: int = 0
 
     def check_k(self, k: int) -> None:
@@ -348,11 +320,30 @@ def to_dict(cfg: Any) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
+# `RETIRED`'s value for a field whose value never mattered once its switch was gone (or that
+# nothing read): a stored config may hold it at any value.
+ANY = object()
 # Fields a stored config (an older checkpoint's or run's) may hold that the code no longer
-# has, each with the one value the code now always behaves as: `from_dict` drops such a field
-# when it holds that value and refuses it otherwise (CHANGELOG.md says what each had measured).
+# has, each with the one value the code now always behaves as (or `ANY`): `from_dict` drops
+# such a field when it holds that value and refuses it otherwise (CHANGELOG.md says what each
+# had measured).
 RETIRED: dict[str, Any] = {
     "train.chain_bandwidth": 0.0,
+    "data.scale.memonet_output": False,
+    "data.augment_rotate": False,
+    "data.val_fraction": ANY,              # read by nothing (the splits are fixed files)
+    "model.two_stage": True,
+    "model.pair_fraction": 0.0,
+    "intent.omega_in_merge": True,
+    "intent.omega_in_prior": True,
+    "intent.soft_argmax_mode": "spatial",
+    "intent.prior_mode": "spatial",
+    "intent.literal_bandwidth": ANY,       # read by the literal prior only
+    "intent.temper": True,
+    "intent.merge_eps": 0.0,
+    "intent.dropout_threshold": 0.0,
+    "intent.selection_power": 1.0,
+    "intent.soft_argmax_first_k": 0,
 }
 # Older train.* fields that `upgrade` maps into today's `Stopping` and `ChainRun` blocks.
 _OLD_STOPPING = ("eval_every", "patience", "val_max")
@@ -364,8 +355,8 @@ def upgrade(d: dict) -> dict:
     older flat train.eval_every / patience / val_max become `train.stopping`, and
     train.chain_epochs / chain_lr / chain_weights / chain_select one `ChainRun` (with that
     same stopping, which the older one-stage-at-a-time runs applied to the chain) or none;
-    retired fields (`RETIRED`) are dropped when they hold the value the code now behaves as,
-    and any other value raises ValueError naming the field."""
+    retired fields (`RETIRED`) are dropped when they hold the value the code now behaves as
+    (any value for `ANY`), and any other value raises ValueError naming the field."""
     d = json.loads(json.dumps(d))
     t = d.get("train", {})
     if any(k in t for k in _OLD_STOPPING + _OLD_CHAIN):
@@ -388,7 +379,7 @@ def upgrade(d: dict) -> dict:
             node = node.get(p, {}) if isinstance(node, dict) else {}
         if isinstance(node, dict) and name in node:
             got = node.pop(name)
-            if json.loads(json.dumps(got)) != json.loads(json.dumps(value)):
+            if value is not ANY and json.loads(json.dumps(got)) != json.loads(json.dumps(value)):
                 raise ValueError(f"{dotted} = {got!r}: this setting was retired; the code now "
                                  f"always behaves as {value!r} (see CHANGELOG.md)")
     return d

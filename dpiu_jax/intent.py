@@ -5,8 +5,8 @@ by the model; this module turns them into K_p final intentions with probabilitie
 
   dropout (A6) -> multiscale merge F_sum (eq. 12, A7) -> inclination softmax (eq. 13)
   -> soft-argmax point (eq. 14, A8) + p-weighted k-means to K_e - 1 clusters (eq. 15-16)
-  -> per-scale k-means prior + KDE (eq. 17-20, A9) -> product / tempered product (eq. 21,
-  A10) -> top-K_p, renormalised.
+  -> per-scale k-means prior + spatial KDE (eq. 17-20, A9) -> tempered product (eq. 21,
+  A10) -> top-K_p (by probability, or for coverage), renormalised.
 
 Every step is pure `jax.numpy` with static shapes; the single-agent function is vmapped
 over the batch. The `IntentConfig` is a static (hashable) argument.
@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 from dpiu_jax.config import IntentConfig
 from dpiu_jax.kde import gaussian_kde, log_gaussian_kde, masked_softmax, soft_argmax
-from dpiu_jax.kmeans import cluster_sums, kmeans, kmeans_init, nearest
+from dpiu_jax.kmeans import kmeans, kmeans_init
 from dpiu_jax.memory import filter_redundant, retrieve
 from dpiu_jax.selection import greedy_cover, select_centers
 
@@ -53,22 +53,15 @@ def _dropout(y: jax.Array, s: jax.Array, cfg: IntentConfig):
     return y[idx], jnp.where(jnp.isfinite(top_s), top_s, 0.0), jnp.isfinite(top_s)
 
 
-def merge_coarse(y: jax.Array, s: jax.Array, valid: jax.Array, eps: float):
-    """F_sum of eq. 12 (A7) on concatenated items: coincident items are merged into their
-    first (lowest-index) occurrence, whose score becomes the sum of the group's scores; the
-    other members are masked.
-
-    With ``eps == 0`` "coincident" means identical coordinates (an equivalence relation,
-    so the result is independent of the item order up to which copy represents a group).
-    With ``eps > 0`` the representatives are chosen greedily in order (an item is a
-    representative iff no earlier representative lies within eps) and every other item is
-    merged into its first representative within eps.
-
-    Cost: ``eps == 0`` groups by one stable sort, O(N log N) (see `_first_duplicate`);
-    ``eps > 0`` builds an [N, N] neighbour matrix and resolves it sequentially, O(N^2).
+def merge_coarse(y: jax.Array, s: jax.Array, valid: jax.Array):
+    """F_sum of eq. 12 (A7) on concatenated items: items of identical coordinates are merged
+    into their first (lowest-index) occurrence, whose score becomes the sum of the group's
+    scores; the other members are masked. Identity is an equivalence relation, so the result
+    is independent of the item order up to which copy represents a group. Cost: one stable
+    sort, O(N log N) (see `_first_duplicate`).
 
     Args:
-      y: [N, 2]; s: [N]; valid: [N] bool; eps: static float >= 0.
+      y: [N, 2]; s: [N]; valid: [N] bool.
 
     Returns:
       scores [N] (summed on representatives, 0 elsewhere), valid [N] bool (representatives).
@@ -76,18 +69,8 @@ def merge_coarse(y: jax.Array, s: jax.Array, valid: jax.Array, eps: float):
     n = y.shape[0]
     order = jnp.arange(n, dtype=jnp.int32)
     contrib = jnp.where(valid, s, 0.0)
-    if eps == 0.0:
-        rep_of = _first_duplicate(y, valid)
-        is_rep = valid & (rep_of == order)
-    else:
-        d2 = jnp.sum((y[:, None, :] - y[None, :, :]) ** 2, axis=-1)
-        near = (d2 <= eps * eps) & valid[:, None] & valid[None, :]        # [N, N]
-
-        def body(i, is_rep):
-            red = jnp.any(near[i] & is_rep & (order < i))
-            return is_rep.at[i].set(valid[i] & ~red)
-        is_rep = jax.lax.fori_loop(0, n, body, jnp.zeros((n,), bool))
-        rep_of = jnp.argmax(near & is_rep[None, :], axis=1)
+    rep_of = _first_duplicate(y, valid)
+    is_rep = valid & (rep_of == order)
     summed = jnp.zeros((n,), s.dtype).at[rep_of].add(contrib)
     return jnp.where(is_rep, summed, 0.0), is_rep
 
@@ -114,21 +97,6 @@ def _first_duplicate(y: jax.Array, valid: jax.Array) -> jax.Array:
     return jnp.where(ok, rep_of, 0)
 
 
-def _literal_prior(y_int: jax.Array, centers: jax.Array, scores: jax.Array,
-                   h: float) -> jax.Array:
-    """Eq. 19-20 as written, for one scale: a 1-D Gaussian KDE over the non-empty cluster
-    scores, ``p_j = 1/(N h) sum_l K((s_j - s_l)/h)`` (N = number of non-empty clusters),
-    and every intention takes the value of its nearest non-empty cluster. -> [K_e]."""
-    ok = scores > 0
-    n = jnp.maximum(jnp.sum(ok), 1)
-    z = (scores[:, None] - scores[None, :]) / h
-    kern = jnp.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)
-    p_cluster = jnp.sum(jnp.where(ok[None, :], kern, 0.0), axis=1) / (n * h)
-    d2 = jnp.sum((y_int[:, None, :] - centers[None, :, :]) ** 2, axis=-1)
-    nearest = jnp.argmin(jnp.where(ok[None, :], d2, jnp.inf), axis=1)
-    return p_cluster[nearest]
-
-
 def _inclination(coarse, scores, cfg: IntentConfig):
     """Dropout (A6), the multiscale concat and merge (eq. 12) and the inclination softmax
     (eq. 13) for one agent. coarse / scores: tuples of [L_r, 2] / [L_r] ->
@@ -138,25 +106,18 @@ def _inclination(coarse, scores, cfg: IntentConfig):
     ys, ss, vs, seg = [], [], [], []
     for r in range(n_scales):
         y, s, v = _dropout(coarse[r], scores[r], cfg)
-        if cfg.omega_in_merge:
-            s = s * cfg.omega[r]
+        s = s * cfg.omega[r]
         ys.append(y), ss.append(s), vs.append(v), seg.append(y.shape[0])
     y_all, s_all, v_all = jnp.concatenate(ys), jnp.concatenate(ss), jnp.concatenate(vs)
     if not cfg.use_inclination:          # uniform inclination: scores play no part
         s_all = jnp.zeros_like(s_all)
     if cfg.temperature != 1.0:
         s_all = s_all / cfg.temperature
-    s_m, v_m = merge_coarse(y_all, s_all, v_all, float(cfg.merge_eps))
+    s_m, v_m = merge_coarse(y_all, s_all, v_all)
     if cfg.use_inclination:
         p = masked_softmax(s_m, v_m)
     else:                                # uniform over the distinct (merged) items
         p = v_m / jnp.sum(v_m)
-    if cfg.dropout_threshold > 0:        # dropout by inclination: p below tau x uniform
-        n_m = jnp.sum(v_m)
-        v_m = v_m & (p * n_m >= cfg.dropout_threshold)
-        v_m = v_m.at[jnp.argmax(p)].set(True)          # the most inclined item always stays
-        p = jnp.where(v_m, p, 0.0)
-        p = p / jnp.sum(p)
     return y_all, s_all, v_all, s_m, v_m, p, tuple(seg)
 
 
@@ -180,31 +141,20 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
     n_scales = len(coarse) if cfg.use_multiscale else 1
     k_e = cfg.num_intentions
     keys = jax.random.split(key, 1 + n_scales)
-    # A6 dropout, eq. 12 concat (scores x omega^r if omega_in_merge) and merge, eq. 13.
+    # A6 dropout, eq. 12 concat (scores x omega^r) and merge, eq. 13.
     y_all, s_all, v_all, s_m, v_m, p, seg = _inclination(coarse, scores, cfg)
 
-    # Eq. 14 soft-argmax point and its probability (A8).
-    if cfg.soft_argmax_mode == "spatial":
-        w = masked_softmax(cfg.beta * s_m, v_m) if cfg.use_inclination else p
-    elif cfg.soft_argmax_mode == "literal":
-        w = masked_softmax(cfg.beta * p, v_m)
-    else:
-        raise ValueError(f"unknown soft_argmax_mode {cfg.soft_argmax_mode!r}")
+    # Eq. 14 spatial soft-argmax point and its probability (A8).
+    w = masked_softmax(cfg.beta * s_m, v_m) if cfg.use_inclination else p
     y_max = w @ y_all
     p_max = jnp.sum(w * p)
 
     # Eq. 15-16: p-weighted k-means to K_e - 1 clusters, masses = summed inclinations.
-    # selection_power a != 1 places the centres by p^a instead (a = 0: uniform over p's
-    # support), and the masses stay the sums of p over each centre's nearest items.
-    a = cfg.selection_power
-    w_sel = p if a == 1.0 else jnp.where(p > 0, jnp.where(p > 0, p, 1.0) ** a, 0.0)
     if cfg.selection == "kmeans" and cfg.selection_restarts == 1:
-        centers, _, mass = kmeans(y_all, w_sel, keys[0], k_e - 1, cfg.kmeans_iters)
+        centers, _, mass = kmeans(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters)
     else:
-        centers, mass = select_centers(y_all, w_sel, keys[0], k_e - 1, cfg.kmeans_iters,
+        centers, mass = select_centers(y_all, p, keys[0], k_e - 1, cfg.kmeans_iters,
                                        cfg.selection, cfg.selection_restarts)
-    if a != 1.0:
-        mass = cluster_sums(nearest(y_all, centers)[0], p[:, None], k_e - 1)[:, 0]
     y_int = jnp.concatenate([y_max[None], centers], axis=0)                # [K_e, 2]
     log_p_int = _safe_log(jnp.concatenate([p_max[None], mass]))
 
@@ -215,36 +165,24 @@ def _predict_one(coarse, scores, key, cfg: IntentConfig, num_out: int):
             p_item = masked_softmax(s_all, v_all)
         else:
             p_item = v_all / jnp.sum(v_all)
-        c_list, m_list, log_pri = [], [], jnp.zeros((k_e,), y_all.dtype)
+        c_list, m_list = [], []
         off = 0
         for r in range(n_scales):
             sl = slice(off, off + seg[r])
             off += seg[r]
             c_r, _, m_r = kmeans(y_all[sl], p_item[sl], keys[1 + r], cfg.num_clusters[r],
                                  cfg.kmeans_iters)                           # eq. 17
-            if cfg.omega_in_prior:
-                m_r = m_r * cfg.omega[r]                                     # eq. 18
+            m_r = m_r * cfg.omega[r]                                         # eq. 18
             c_list.append(c_r), m_list.append(m_r)
-        if cfg.prior_mode == "spatial":                                      # A9
-            log_pri = log_gaussian_kde(y_int, jnp.concatenate(c_list),
-                                       jnp.concatenate(m_list), cfg.kde_bandwidth)
-        elif cfg.prior_mode == "literal":                                    # eq. 19-20
-            pri = sum(_literal_prior(y_int, c, m, cfg.literal_bandwidth)
-                      for c, m in zip(c_list, m_list))
-            log_pri = _safe_log(pri)
-        else:
-            raise ValueError(f"unknown prior_mode {cfg.prior_mode!r}")
-        if cfg.temper:                                                       # A10
-            logit = cfg.zeta * log_p_int + cfg.eta * log_pri
-        else:                                                                # eq. 21
-            logit = log_p_int + log_pri
+        log_pri = log_gaussian_kde(y_int, jnp.concatenate(c_list),            # A9
+                                   jnp.concatenate(m_list), cfg.kde_bandwidth)
+        logit = cfg.zeta * log_p_int + cfg.eta * log_pri                     # A10
     else:
         logit = log_p_int
 
     finite = jnp.isfinite(logit)
     p_final = masked_softmax(logit, finite)
-    first = num_out <= cfg.soft_argmax_first_k
-    rank = p_final.at[0].set(jnp.inf) if first else p_final                   # y_int[0] = y_max
+    rank = p_final
     if num_out <= cfg.cover_rank_k and num_out < k_e:    # the K_p that cover p best, by p
         chosen = greedy_cover(y_all, p, y_int, finite, num_out)
         rank = jnp.full_like(p_final, -1.0).at[chosen].set(p_final[chosen])
@@ -265,19 +203,18 @@ def predict_intentions(coarse, scores, key: jax.Array, cfg: IntentConfig, num_ou
         best-first expected). Non-finite scores (e.g. -inf from `retrieve` padding) mark
         missing items; each agent needs at least one finite score in the used scales.
       key: PRNG key; split per agent and per use (one k-means init each).
-      cfg: IntentConfig (static); uses keep_frac/use_dropout (A6), omega, omega_in_merge,
-        merge_eps (eq. 12), use_inclination (eq. 13), beta, soft_argmax_mode (eq. 14),
-        num_intentions = K_e and kmeans_iters (eq. 15-16), use_prior, num_clusters,
-        omega_in_prior, prior_mode, kde_bandwidth, literal_bandwidth (eq. 17-20), temper,
-        zeta, eta (eq. 21, A10).
+      cfg: IntentConfig (static); uses keep_frac/use_dropout (A6), omega (eq. 12, 18),
+        use_inclination and temperature (eq. 13), beta (eq. 14), num_intentions = K_e,
+        kmeans_iters, selection and selection_restarts (eq. 15-16), use_prior,
+        num_clusters, kde_bandwidth (eq. 17-20, A9), zeta, eta (eq. 21, A10) and
+        cover_rank_k (the K_p kept).
       num_out: K_p <= K_e, static.
 
     Returns:
-      intentions: [B, K_p, 2]; probs: [B, K_p], summing to 1, sorted descending (with
-      num_out <= ``cfg.soft_argmax_first_k`` the soft-argmax point comes first whatever its
-      probability). The probability of each intention is p_final of eq. 21 renormalised over the top K_p:
-      ``p_final ∝ p_int^zeta * p_pri^eta`` (temper) or ``p_int * p_pri``, or p_int when
-      ``use_prior`` is False. p_int = [p_max (eq. 14); cluster masses (eq. 16)].
+      intentions: [B, K_p, 2]; probs: [B, K_p], summing to 1, sorted descending. The
+      probability of each intention is p_final of eq. 21 (tempered, A10) renormalised over
+      the K_p kept: ``p_final ∝ p_int^zeta * p_pri^eta``, or p_int when ``use_prior`` is
+      False. p_int = [p_max (eq. 14); cluster masses (eq. 16)].
     """
     coarse, scores = tuple(coarse), tuple(scores)
     if len(coarse) != len(scores) or not coarse:

@@ -33,8 +33,7 @@ def modules(cfg: Config) -> Modules:
     m = cfg.model
     ae = tuple(IntentionNet(window=w, feat_dim=m.feat_dim, conv_channels=m.conv_channels,
                             mlp_hidden=m.mlp_hidden, social_rounds=m.social_rounds,
-                            two_stage=m.two_stage,
-                            nbr_fraction=m.nbr_fraction, pair_fraction=m.pair_fraction)
+                            nbr_fraction=m.nbr_fraction)
                for w in m.windows)
     addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden, kind=m.addresser,
                            value_dim=m.feat_dim, candidate_hidden=m.candidate_hidden)
@@ -202,16 +201,7 @@ def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Confi
     w = cfg.model.kinematic_weight
     if w:   # ModelConfig.kinematic_weight
         traj = (1 - w) * traj + w * kinematic_path(inputs.past, ints, cfg.data.t_pred)
-    frame = output_frame(frame, cfg)
     return Prediction(to_world(traj, frame), to_world(ints, frame), probs)
-
-
-def output_frame(frame, cfg: Config):
-    """The frame predictions are mapped back to the world with: `normalize`'s, or with the
-    speed scale applied twice under `ScaleConfig.memonet_output`."""
-    if cfg.data.scale.memonet_output:
-        return frame._replace(scale=frame.scale * frame.scale)
-    return frame
 
 
 def candidates(params: dict, banks: tuple, batch: Batch, cfg: Config):
@@ -221,7 +211,7 @@ def candidates(params: dict, banks: tuple, batch: Batch, cfg: Config):
     inputs, frame = normalize(batch, cfg.data)
     coarse, scores, _ = coarse_intentions(params, banks, inputs, cfg)
     points, p, valid = intent.inclination(coarse, scores, chain_config(cfg))
-    return to_world(points, output_frame(frame, cfg)), p, valid
+    return to_world(points, frame), p, valid
 
 
 def intention_points(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Config,
@@ -240,4 +230,4 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
            "prepare_banks", "address", "score_rows", "coarse_intentions", "chain_config",
-           "generate", "kinematic_path", "predict", "candidates", "output_frame", "intention_points", "discriminate", "cosine"]
+           "generate", "kinematic_path", "predict", "candidates", "intention_points", "discriminate", "cosine"]

@@ -6,13 +6,12 @@ distance* sum_i w_i min_j |x_i - c_j| (a weighted k-median objective), not at k-
 squared distances. `select_centers` offers, all jittable with static shapes:
 
   * 'kmeans'    - the paper's weighted k-means (eq. 15-16), k-means++ init + Lloyd.
-  * 'kmedians'  - weighted k-medians: k-means++ init, then Weiszfeld steps (each centre
-                  moves to the weighted geometric median of its points).
   * 'facility'  - greedy facility location over the candidates themselves: each centre is
-                  the candidate that lowers the objective most, then k-medians steps.
+                  the candidate that lowers the objective most, then k-medians steps
+                  (Weiszfeld: each centre moves to the weighted geometric median of its points).
 
-With `restarts` > 1 the random methods run from that many k-means++ seeds and keep the
-run of lowest objective (squared distances for 'kmeans', distances otherwise).
+With `restarts` > 1 'kmeans' runs from that many k-means++ seeds and keeps the run of lowest
+objective (squared distances); 'facility' is deterministic.
 Every method returns (centers [C, 2], mass [C]) with mass = summed weights per cluster.
 """
 from __future__ import annotations
@@ -22,9 +21,9 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from dpiu_jax.kmeans import cluster_sums, kmeans, kmeans_init, nearest
+from dpiu_jax.kmeans import cluster_sums, kmeans, nearest
 
-METHODS = ("kmeans", "kmedians", "facility")
+METHODS = ("kmeans", "facility")
 _EPS = 1e-6
 
 
@@ -121,12 +120,8 @@ def select_centers(points: jax.Array, weights: jax.Array, key: jax.Array, num_cl
                          num_iters)
 
     def one(k):
-        if method == "kmeans":
-            c, _, m = kmeans(points, weights, k, num_clusters, num_iters)
-        else:
-            init = kmeans_init(points, weights, k, num_clusters)
-            c, m = weiszfeld(points, weights, init, num_iters)
-        return c, m, objective(points, weights, c, method == "kmeans")
+        c, _, m = kmeans(points, weights, k, num_clusters, num_iters)
+        return c, m, objective(points, weights, c, squared=True)
 
     if restarts == 1:
         c, m, _ = one(key)

@@ -1,4 +1,4 @@
-"""Pure coordinate transforms: relative frame, canonical rotation, speed scale, augmentation.
+"""Pure coordinate transforms: relative frame, canonical rotation, speed scale.
 
 `normalize` maps a world-coordinate `Batch` into the model's frame and returns the `Frame`
 needed to map predictions back with `to_world`. Only `Batch.obs` and `Batch.nbr` enter the
@@ -102,22 +102,3 @@ def to_world(x: jax.Array, frame: Frame) -> jax.Array:
     flat = x.reshape(b, -1, 2) * frame.scale[:, None, None]
     flat = jnp.einsum("bpd,bed->bpe", flat, frame.rot)          # x @ rot^T undoes x @ rot
     return (flat + frame.origin[:, None]).reshape(x.shape)
-
-
-def random_rotate(batch: Batch, key: jax.Array) -> Batch:
-    """Training augmentation: rotate each sample (target past, future, neighbours) by a random
-    angle about its last observed point. Masks and types are unchanged."""
-    obs = jnp.asarray(batch.obs)
-    b = obs.shape[0]
-    theta = jax.random.uniform(key, (b,), minval=-jnp.pi, maxval=jnp.pi)
-    c, s = jnp.cos(theta), jnp.sin(theta)
-    rot = jnp.stack([jnp.stack([c, -s], -1), jnp.stack([s, c], -1)], -2)
-    o = obs[:, -1]
-
-    def r(x, extra):
-        shape = (b,) + (1,) * extra + (2,)
-        rel = x - o.reshape(shape)
-        return jnp.einsum("b...d,bde->b...e", rel, rot) + o.reshape(shape)
-
-    nbr = r(jnp.asarray(batch.nbr), 2) * jnp.asarray(batch.nbr_mask)[..., None, None]
-    return batch._replace(obs=r(obs, 1), fut=r(jnp.asarray(batch.fut), 1), nbr=nbr)

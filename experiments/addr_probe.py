@@ -37,17 +37,18 @@ def main():
     import jax.numpy as jnp
     import numpy as np
 
-    from dpiu_jax import evaluation, memory, model
+    from dpiu_jax import memory, model
+    from dpiu_jax import models
     from dpiu_jax.data import iterate_batches
     from dpiu_jax.train import loop, stages
 
-    cfg, params, banks, _ = evaluation.load_checkpoint(args.checkpoint)
+    cfg, params, banks, _ = models.load_checkpoint(args.checkpoint)
     train, val = loop.load_training_data(cfg, args.data_root)
     mods = model.modules(cfg)
     thr = cfg.train.addr_label_thresh
 
     def loss_fn(addr_params, batch):
-        inputs, fut, _ = stages.prepare(batch, cfg, None)
+        inputs, fut, _ = stages.prepare(batch, cfg)
         mask = jnp.asarray(batch.mask)
         feats = model.encode(params, inputs, cfg)
         total = 0.0

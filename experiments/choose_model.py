@@ -25,7 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dpiu_jax import config as config_lib  # noqa: E402
 from dpiu_jax.data import load_split  # noqa: E402
-from dpiu_jax.evaluation import evaluate_model, load_checkpoint  # noqa: E402
+from dpiu_jax.evaluation import evaluate_model  # noqa: E402
+from dpiu_jax.models import load_checkpoint  # noqa: E402
 from dpiu_jax.model_files import size_mb  # noqa: E402
 
 METRICS = ("minADE_20", "minFDE_20", "ADE_at_minFDE_20")

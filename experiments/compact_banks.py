@@ -24,7 +24,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dpiu_jax.data import load_split  # noqa: E402
-from dpiu_jax.evaluation import evaluate_model, load_checkpoint  # noqa: E402
+from dpiu_jax.evaluation import evaluate_model  # noqa: E402
+from dpiu_jax.models import load_checkpoint  # noqa: E402
 from dpiu_jax import checkpoint  # noqa: E402
 
 

@@ -24,7 +24,8 @@ import numpy as np  # noqa: E402
 from compact_banks import int8_rows  # noqa: E402
 
 from dpiu_jax.data import load_split  # noqa: E402
-from dpiu_jax.evaluation import evaluate_model, load_checkpoint  # noqa: E402
+from dpiu_jax.evaluation import evaluate_model  # noqa: E402
+from dpiu_jax.models import load_checkpoint  # noqa: E402
 
 
 def int8_round_trip(x, n):

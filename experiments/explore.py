@@ -38,12 +38,13 @@ def main():
     import numpy as np
 
     from dpiu_jax import config as config_lib
+    from dpiu_jax import models
     from dpiu_jax import evaluation, model
     from dpiu_jax.data import load_split
     from dpiu_jax import checkpoint
     from dpiu_jax.train import loop, stages
 
-    cfg, params, _, _ = evaluation.load_checkpoint(args.checkpoint)
+    cfg, params, _, _ = models.load_checkpoint(args.checkpoint)
     val = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)
     out = open(args.out, "w")
 
@@ -63,7 +64,7 @@ def main():
 
     @jax.jit
     def oracle(banks, batch):
-        inputs, fut, frame = stages.prepare(batch, cfg, None)
+        inputs, fut, frame = stages.prepare(batch, cfg)
         coarse, _, _ = model.coarse_intentions(params, banks, inputs, cfg)
         err = jnp.linalg.norm(jnp.concatenate(coarse, 1) - fut[:, None, -1], axis=-1).min(-1)
         return err * frame.scale

@@ -51,18 +51,6 @@ done
   --out results/explore/bank_augment_zara2.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
 "$PY" experiments/explore.py --checkpoint checkpoints/sdd --data-root "$ROOT" --bank-augment mirror \
   --out results/explore/bank_augment_sdd.jsonl 2>&1 | grep -v -e '^WARNING' -e 'Warn'
-# MemoNet's ETH-UCY speed-scale output (data.scale.memonet_output): validation, and the test
-# split for the record (not used to choose; the validation split already rules it out)
-mkdir -p results/explore/memonet_scale
-for d in hotel eth; do
-  for split in val test; do
-    for m in False True; do
-      "$PY" evaluate.py --dataset "$d" --data-root "$ROOT" --checkpoint "checkpoints/$d" --k 20 \
-        --split "$split" --set "data.scale.memonet_output=$m" \
-        --json "results/explore/memonet_scale/${d}_${split}_$m.json"
-    done
-  done
-done
 # Per-split inference settings on the shipped ETH-UCY models (configs/_eth_ucy.py INTENT)
 bash experiments/tune_inference.sh "$ROOT"
 # SDD (already L^r = 120/180/240): omega x 10 on validation

@@ -2,9 +2,9 @@
 # Validation at K < 20 with and without one inference setting of the intentions' ranking,
 # three evaluation keys per dataset -> results/selection/<NAME>/<d>_<on|off>_<key>.json
 #   bash experiments/rank_switch.sh NAME SETTING [DATA_ROOT] [datasets...]
-# e.g. NAME = soft_argmax_first, SETTING = intent.soft_argmax_first_k=20. Environment: KS (the K
-# evaluated, default "8 2"), KEYS (default "1 2 3"), BASE (a setting for both runs), OFF (a
-# setting for the "off" run only, where the checkpoint itself ships SETTING).
+# e.g. NAME = cover_rank, SETTING = intent.cover_rank_k=19 (experiments/cover_rank.sh).
+# Environment: KS (the K evaluated, default "8 2"), KEYS (default "1 2 3"), BASE (a setting for
+# both runs), OFF (a setting for the "off" run only, where the checkpoint itself ships SETTING).
 set -euo pipefail
 NAME=$1
 SETTING=$2

@@ -27,11 +27,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+# The variants by index (results/selection/*.jsonl and docs/ name them so); None marks a
+# variant whose setting was retired (CHANGELOG.md), kept so that the later indices stay.
 VARIANTS = [   # the first 11 are indices 0-10 of results/selection/*.jsonl
     {},                                                             # the paper's chain
     {"intent.selection_restarts": 8},
-    {"intent.selection": "kmedians"},
-    {"intent.selection": "kmedians", "intent.selection_restarts": 8},
+    None,                                                           # k-medians
+    None,                                                           # k-medians, 8 restarts
     {"intent.selection": "facility"},
     {"intent.temperature": 0.5},
     {"intent.temperature": 2.0},
@@ -62,14 +64,11 @@ VARIANTS = [   # the first 11 are indices 0-10 of results/selection/*.jsonl
     {"intent.num_retrieved": (60, 90, 120), "intent.prefilter": (100, 120, 150),
      "intent.selection_restarts": 8, "intent.kmeans_iters": 10},
     {"intent.num_retrieved": (80, 120, 160), "intent.prefilter": (120, 150, 200)},
-    # the chain's parts (docs/experiments.md): a spatial merge of eq. 12 (radius in the model
-    # frame), dropout by inclination instead of by count
-    {"intent.merge_eps": 0.05},
-    {"intent.merge_eps": 0.15},
-    {"intent.use_dropout": False, "intent.dropout_threshold": 0.5},
-    {"intent.use_dropout": False, "intent.dropout_threshold": 0.8},
-    {"intent.dropout_threshold": 0.8},
+    # the chain's parts (docs/experiments.md): a spatial merge of eq. 12 (radius 0.05, 0.15
+    # in the model frame), dropout by inclination (0.5, 0.8 instead of by count; 0.8 after it)
+    None, None, None, None, None,
 ]
+PAPER = 10     # the paper's chain spelled out
 
 
 def main():
@@ -81,7 +80,7 @@ def main():
     ap.add_argument("--eval-seeds", type=int, nargs="+",
                     help="evaluation keys (default: the config's train.eval_seed, with the oracle)")
     ap.add_argument("--paper-base", action="store_true",
-                    help="apply every variant on top of the paper's chain (the last variant), not "
+                    help="apply every variant on top of the paper's chain (variant 10), not "
                          "on the checkpoint's own selection settings (zara1, zara2: facility)")
     ap.add_argument("--also-uniform", action="store_true",
                     help="evaluate every variant a second time with the inclination off "
@@ -92,13 +91,14 @@ def main():
     import jax.numpy as jnp
 
     from dpiu_jax import config as config_lib
+    from dpiu_jax import models
     from dpiu_jax import evaluation, intent, model
     from dpiu_jax.data import load_split
     from dpiu_jax.train import loop, stages
 
-    cfg, params, banks, _ = evaluation.load_checkpoint(args.checkpoint)
+    cfg, params, banks, _ = models.load_checkpoint(args.checkpoint)
     if args.paper_base:
-        cfg = config_lib.replace(cfg, **VARIANTS[-1])
+        cfg = config_lib.replace(cfg, **VARIANTS[PAPER])
     val = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)
     banks = evaluation.ready_banks(params, banks, cfg)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -112,7 +112,7 @@ def main():
 
     @jax.jit
     def oracle(batch):
-        inputs, fut, frame = stages.prepare(batch, cfg, None)
+        inputs, fut, frame = stages.prepare(batch, cfg)
         coarse, _, _ = model.coarse_intentions(params, banks, inputs, cfg)
         err = jnp.linalg.norm(jnp.concatenate(coarse, 1) - fut[:, None, -1], axis=-1).min(-1)
         return err * frame.scale
@@ -122,7 +122,13 @@ def main():
         emit(dict(oracle_min_over_all_coarse_intentions=float(orc.mean()),
                   coarse_per_agent=int(sum(intent.num_kept(n, cfg.intent)
                                            for n in cfg.intent.num_retrieved))))
-    variants = [VARIANTS[i] for i in args.variants] if args.variants else VARIANTS
+    if args.variants:
+        retired = [i for i in args.variants if VARIANTS[i] is None]
+        if retired:
+            ap.error(f"variants {retired}: their settings were retired (CHANGELOG.md)")
+        variants = [VARIANTS[i] for i in args.variants]
+    else:
+        variants = [v for v in VARIANTS if v is not None]
     for seed in args.eval_seeds or [None]:
         for ov in [v for ov in variants
                    for v in ([ov, {**ov, "intent.use_inclination": False}]

@@ -25,13 +25,14 @@ def main():
     args = ap.parse_args()
 
     from dpiu_jax import evaluation
+    from dpiu_jax import models
     from dpiu_jax.data import load_split
     from dpiu_jax.train import loop
 
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", buffering=1) as out:
         for ck in args.checkpoint:
-            cfg, params, stored, _ = evaluation.load_checkpoint(ck)
+            cfg, params, stored, _ = models.load_checkpoint(ck)
             train, subset = loop.load_training_data(cfg, args.data_root)
             full = load_split(cfg.data.dataset, "val", args.data_root, cfg.data)
             rebuilt, _ = loop.export_banks(cfg, params["ae"], train, None)

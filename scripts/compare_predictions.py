@@ -17,7 +17,8 @@ import numpy as np  # noqa: E402
 
 from dpiu_jax import config as config_lib  # noqa: E402
 from dpiu_jax.data import load_split  # noqa: E402
-from dpiu_jax.evaluation import load_checkpoint, predict_split, scores  # noqa: E402
+from dpiu_jax.evaluation import predict_split, scores  # noqa: E402
+from dpiu_jax.models import load_checkpoint  # noqa: E402
 
 
 def main():

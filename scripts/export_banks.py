@@ -37,10 +37,11 @@ def main():
                          "metadata, arrays untouched")
     args = ap.parse_args()
     from dpiu_jax.cli import clear_errors
+    from dpiu_jax import models
     with clear_errors():
         import numpy as np
 
-        from dpiu_jax import checkpoint, evaluation, model
+        from dpiu_jax import checkpoint, model
         from dpiu_jax import config as config_lib
         from dpiu_jax.train import loop
 
@@ -74,7 +75,7 @@ def main():
         if checkpoint.model_dir_for_write(args.out).exists():
             raise FileExistsError(f"{checkpoint.model_dir_for_write(args.out)} exists; "
                                   "choose a new --out")
-        old, params, banks, meta = evaluation.load_checkpoint(args.checkpoint)
+        old, params, banks, meta = models.load_checkpoint(args.checkpoint)
         cfg = config_lib.replace(old, **overrides)
         export = lambda m: (m.export_augment, m.export_capacity)
         if export(cfg.memory) == export(old.memory):

@@ -215,7 +215,7 @@ def test_chain_gradients_are_finite_with_zero_padding_rows_in_the_bank():
     for c, r in zip(data.cand, sources):                       # leave-one-out held
         own = tracks[idx][:, None] == tracks[r][np.maximum(np.asarray(c), 0)]
         assert not own.any()
-    truth = stages.prepare(b, cfg, None)[1][:, -1]
+    truth = stages.prepare(b, cfg)[1][:, -1]
     g = jax.jit(jax.grad(lambda p: stages.chain_loss(p, banks, data, truth, jnp.asarray(b.mask),
                                                      jax.random.key(0), cfg)[0]))(run["addr"].params)
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(g))

@@ -1,4 +1,4 @@
-"""The eq. 12-21 chain: shapes, invariances, blob recovery, every config switch."""
+"""The eq. 12-21 chain: shapes, invariances, blob recovery, every ablation switch."""
 import dataclasses
 
 import jax
@@ -120,29 +120,25 @@ def test_num_kept():
     assert num_kept(120, IntentConfig(use_dropout=False)) == 120
 
 
-def test_merge_coarse_exact_and_eps():
+def test_merge_coarse_exact_duplicates():
     y = jnp.array([[0, 0], [1, 1], [0, 0], [5, 5], [1, 1], [0.1, 0]], jnp.float32)
     s = jnp.array([0.5, 0.2, 0.3, 0.1, 0.4, 0.6])
     v = jnp.array([True, True, True, True, True, True])
-    sm, vm = merge_coarse(y, s, v, 0.0)
+    sm, vm = merge_coarse(y, s, v)
     assert vm.tolist() == [True, True, False, True, False, True]
     np.testing.assert_allclose(np.asarray(sm), [0.8, 0.6, 0, 0.1, 0, 0.6], atol=1e-6)
-    sm, vm = merge_coarse(y, s, v, 0.2)
-    assert vm.tolist() == [True, True, False, True, False, False]
-    np.testing.assert_allclose(np.asarray(sm), [1.4, 0.6, 0, 0.1, 0, 0], atol=1e-6)
     v2 = v.at[0].set(False)                      # an invalid item is never a representative
-    sm, vm = merge_coarse(y, s, v2, 0.0)
+    sm, vm = merge_coarse(y, s, v2)
     assert vm.tolist() == [False, True, True, True, False, True]
     np.testing.assert_allclose(np.asarray(sm), [0, 0.6, 0.3, 0.1, 0, 0.6], atol=1e-6)
 
 
-# Every alternative reading / ablation switch, grouped so that the test compiles only three
-# variants (compiling the chain takes seconds on CPU); SWITCHES[0] is the no-prior check.
+# Every ablation switch, grouped so that the test compiles only two variants (compiling the
+# chain takes seconds on CPU); SWITCHES[0] is the no-prior check (omega = 1: the inclination is
+# the plain softmax of the first scale's scores).
 SWITCHES = [
-    dict(use_prior=False, use_dropout=False, omega_in_merge=False, use_multiscale=False),
-    dict(soft_argmax_mode="literal", prior_mode="literal", temper=False, omega_in_prior=False,
-         dropout_threshold=0.5),
-    dict(use_inclination=False, merge_eps=0.5),
+    dict(use_prior=False, use_dropout=False, omega=(1.0, 1.0, 1.0), use_multiscale=False),
+    dict(use_inclination=False),
 ]
 
 
@@ -193,65 +189,12 @@ def test_inclination_is_the_chains_softmax_and_uniform_when_switched_off():
     np.testing.assert_allclose(np.asarray(p).sum(1), 1.0, atol=1e-5)
     # eq. 13 by hand on the kept (top keep_frac) items of each scale, concatenated
     kept = [np.sort(s, axis=1)[:, ::-1][:, :num_kept(s.shape[1], CFG)] for s in scores]
-    logits = np.concatenate([k * w for k, w in zip(kept, CFG.omega)], 1) if CFG.omega_in_merge \
-        else np.concatenate(kept, 1)
+    logits = np.concatenate([k * w for k, w in zip(kept, CFG.omega)], 1)
     ref = np.exp(logits - logits.max(1, keepdims=True))
     np.testing.assert_allclose(np.asarray(p), ref / ref.sum(1, keepdims=True), rtol=1e-4, atol=1e-7)
     _, pu, vu = intent.inclination(coarse, scores, dataclasses.replace(CFG, use_inclination=False))
     np.testing.assert_allclose(np.asarray(pu), 1.0 / n, rtol=1e-5)
     assert np.asarray(vu).all()
-
-
-def test_dropout_by_inclination_keeps_what_is_at_least_tau_times_uniform():
-    """`dropout_threshold`: after eq. 13, candidates with p < tau / N leave and p is
-    renormalised over the rest (NumPy on the same softmax); a threshold above every weight
-    keeps the most inclined candidate alone."""
-    coarse, scores = random_inputs(5)
-    base = dataclasses.replace(CFG, use_dropout=False)
-    pts, p, valid = (np.asarray(x) for x in intent.inclination(coarse, scores, base))
-    n = valid.sum(1, keepdims=True)
-    for tau in (0.5, 1.0):
-        _, pt, vt = (np.asarray(x) for x in intent.inclination(
-            coarse, scores, dataclasses.replace(base, dropout_threshold=tau)))
-        keep = valid & (p * n >= tau)
-        np.testing.assert_array_equal(vt, keep)
-        ref = np.where(keep, p, 0.0)
-        np.testing.assert_allclose(pt, ref / ref.sum(1, keepdims=True), rtol=1e-5, atol=1e-8)
-        assert 0 < keep.sum() < valid.sum()
-    _, pt, vt = (np.asarray(x) for x in intent.inclination(
-        coarse, scores, dataclasses.replace(base, dropout_threshold=1e9)))
-    np.testing.assert_array_equal(vt.sum(1), 1)
-    np.testing.assert_array_equal(np.argmax(vt, 1), np.argmax(p, 1))
-    np.testing.assert_allclose(pt.max(1), 1.0)
-
-
-def test_soft_argmax_first_keeps_the_best_single_guess():
-    """With K_p <= `soft_argmax_first_k` the first intention is eq. 14's soft-argmax point
-    (computed here by hand as p @ points, as in the no-prior test), at K_p = 1 too, where the
-    default keeps the most probable cluster; at K_p = K_e both return the same set; above the
-    threshold the order is the default's."""
-    c, s = blob_inputs(3)
-    base = dataclasses.replace(CFG, **SWITCHES[0])
-    first = dataclasses.replace(base, soft_argmax_first_k=base.num_intentions)
-    upto2 = dataclasses.replace(base, soft_argmax_first_k=2)
-    key = jax.random.PRNGKey(0)
-    y1, p1 = predict_intentions(c, s, key, first, 1)
-    y0, _ = predict_intentions(c, s, key, base, 1)
-    for b in range(3):
-        pi = np.exp(s[0][b] - s[0][b].max())
-        pi /= pi.sum()
-        np.testing.assert_allclose(np.asarray(y1)[b, 0], pi @ c[0][b], atol=1e-3)
-        assert np.linalg.norm(np.asarray(y0)[b, 0] - pi @ c[0][b]) > 1.0   # a blob, not the mean
-    np.testing.assert_allclose(p1, 1.0)
-    np.testing.assert_array_equal(predict_intentions(c, s, key, upto2, 1)[0], y1)
-    y3, _ = predict_intentions(c, s, key, upto2, 3)
-    np.testing.assert_array_equal(y3, predict_intentions(c, s, key, base, 3)[0])
-    ya, pa = predict_intentions(c, s, key, base, 5)
-    yb, pb = predict_intentions(c, s, key, first, 5)
-    as_set = lambda y: sorted(map(tuple, np.round(np.asarray(y), 4)))
-    for b in range(3):
-        assert as_set(ya[b]) == as_set(yb[b])
-        np.testing.assert_allclose(sorted(np.asarray(pa)[b]), sorted(np.asarray(pb)[b]), rtol=1e-6)
 
 
 def test_cover_rank_keeps_the_intentions_that_cover_the_candidates():
@@ -280,43 +223,3 @@ def test_cover_rank_keeps_the_intentions_that_cover_the_candidates():
                 chosen.append(int(np.argmax(gain)))
             want = sorted(map(tuple, np.round(sites[chosen], 4)))
             assert sorted(map(tuple, np.round(np.asarray(y[b], np.float64), 4))) == want
-    both = dataclasses.replace(cover, soft_argmax_first_k=k_e)       # the coverage choice wins
-    np.testing.assert_array_equal(predict_intentions(c, s, key, both, 2)[0],
-                                  predict_intentions(c, s, key, cover, 2)[0])
-
-
-def test_selection_power_zero_places_the_centres_without_the_scores():
-    """`selection_power` = 0: eq. 15-16 place the centres by uniform weights over p's support,
-    so two score vectors give the same centres (with p itself, a = 1, they move), while each
-    centre's probability is still its mass under p: p summed over the candidates nearest to it
-    (NumPy), as in the no-prior test."""
-    c, _ = random_inputs(6)
-    rng = np.random.default_rng(7)
-    two = [tuple(-np.sort(-rng.uniform(-4, 4, x.shape[:2]), axis=1).astype(np.float32) for x in c)
-           for _ in range(2)]
-    base = dataclasses.replace(CFG, **SWITCHES[0], selection="facility")
-    key = jax.random.PRNGKey(0)
-
-    def centres_and_check(s, cfg):
-        y, p = (np.asarray(x) for x in predict_intentions(c, s, key, cfg, cfg.num_intentions))
-        out = []
-        for b in range(3):
-            pts, sc = c[0][b], s[0][b]
-            pi = np.exp(sc - sc.max())
-            pi /= pi.sum()
-            total = 1.0 + float((pi * pi).sum())
-            j = np.argmin(np.linalg.norm(y[b] - pi @ pts, axis=1))      # the soft-argmax point
-            np.testing.assert_allclose(y[b, j], pi @ pts, atol=1e-3)
-            cen = np.delete(y[b], j, axis=0)
-            near = np.argmin(np.linalg.norm(pts[:, None] - cen[None], axis=-1), axis=1)
-            mass = np.array([pi[near == k].sum() for k in range(len(cen))])
-            np.testing.assert_allclose(np.delete(p[b], j), mass / total, rtol=1e-4, atol=1e-7)
-            out.append(np.array(sorted(map(tuple, cen))))
-        return out
-
-    flat = dataclasses.replace(base, selection_power=0.0)
-    a, b = (centres_and_check(s, flat) for s in two)
-    for x, y in zip(a, b):
-        np.testing.assert_allclose(x, y, atol=1e-4)
-    a, b = (centres_and_check(s, base) for s in two)
-    assert max(np.abs(x - y).max() for x, y in zip(a, b)) > 1.0

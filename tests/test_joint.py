@@ -8,7 +8,7 @@ import pytest
 
 from helpers import tiny_config
 from dpiu_jax import config as config_lib
-from dpiu_jax import evaluation
+from dpiu_jax import models
 from dpiu_jax.data import load_split
 from dpiu_jax.data.batching import batch_from_samples
 from dpiu_jax.train import loop, stages
@@ -36,7 +36,7 @@ def setup():
     disc = run["disc"].params
 
     def loss(p):
-        inputs, fut, _ = stages.prepare(b, cfg, None)
+        inputs, fut, _ = stages.prepare(b, cfg)
         goal, z = stages._goal_and_noise(fut, jax.random.key(1), jax.random.key(2), cfg)
         return stages.joint_loss(p, disc, banks, bank_groups, inputs, fut, jnp.asarray(b.mask),
                                  tracks[idx], goal, z, jax.random.key(3), cfg)
@@ -50,12 +50,12 @@ def test_joint_terms_are_the_stages_own_losses(setup):
     the generator's on f_past of the full scale."""
     cfg, params, disc, banks, bank_groups, b, groups, vg = setup
     (total, (y, terms)), _ = vg(params)
-    inputs, fut, _ = stages.prepare(b, cfg, None)
+    inputs, fut, _ = stages.prepare(b, cfg)
     mask = jnp.asarray(b.mask)
     data = stages.chain_features(params["ae"], banks, bank_groups, b, groups, cfg)
     ae = stages.ae_loss(params["ae"], inputs, fut, mask, cfg)
     chain, _ = stages.chain_loss(params["addr"], banks, data, fut[:, -1], mask,
-                                 jax.random.key(3), cfg)
+                                 jax.random.key(3), cfg, stages.joint_chain_weights(cfg))
     gen, _ = stages.g_loss(y, disc, inputs.past, fut, mask, cfg)
     np.testing.assert_allclose([terms["ae_loss"], terms["chain_loss"], terms["gen_loss"]],
                                [ae, chain, gen], rtol=2e-5)
@@ -113,8 +113,8 @@ def test_joint_stage_from_a_trained_model_resumes_exactly(trained, tmp_path, mon
         except Stop:
             pass
     assert calls["n"] > 4
-    _, p1, b1, m1 = evaluation.load_checkpoint(ref)
-    _, p2, b2, _ = evaluation.load_checkpoint(tmp_path / "res")
+    _, p1, b1, m1 = models.load_checkpoint(ref)
+    _, p2, b2, _ = models.load_checkpoint(tmp_path / "res")
     assert "joint" in m1["seconds"] and "joint" in m1["best"]
     recs = [json.loads(x) for x in (ref / "metrics.jsonl").read_text().splitlines()]
     joint = [r for r in recs if r.get("stage") == "joint"]

@@ -68,44 +68,6 @@ def test_predict_ignores_the_future_and_does_not_retrace():
             np.testing.assert_array_equal(x, y)
 
 
-@pytest.mark.slow
-def test_memonet_output_scales_the_offsets_by_the_speed_scale_once_more():
-    """data.scale.memonet_output: world predictions = origin + s * (default - origin), with s
-    the per-sample scale (a constant here), for trajectories and intentions alike."""
-    base = config_lib.replace(tiny_config(), **{"data.scale": config_lib.ScaleConfig("constant", 0.0, 0.8)})
-    memo = config_lib.replace(base, **{"data.scale.memonet_output": True})
-    params = model.init_params(jax.random.key(0), base)
-    banks = _random_banks(base, jax.random.key(1))
-    b = random_batch(np.random.default_rng(0), n=base.data.max_neighbors)
-    ref = model.predict(params, banks, b, jax.random.key(5), base, 3)
-    got = model.predict(params, banks, b, jax.random.key(5), memo, 3)
-    o = np.asarray(b.obs)[:, -1]
-    np.testing.assert_allclose(np.asarray(got.traj), o[:, None, None] + 0.8 * (np.asarray(ref.traj) - o[:, None, None]),
-                               rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(np.asarray(got.intentions), o[:, None] + 0.8 * (np.asarray(ref.intentions) - o[:, None]),
-                               rtol=1e-5, atol=1e-5)
-    np.testing.assert_array_equal(np.asarray(got.probs), np.asarray(ref.probs))
-
-
-def test_output_frame_applies_the_speed_scale_once_more_only_under_memonet_output():
-    """The frame behind `model.predict`'s world outputs: origin + s * (offset in the
-    normalised frame's world image), by hand, for s = 0.8 and a random rotation."""
-    from dpiu_jax.transforms import Frame, to_world
-    base = config_lib.replace(tiny_config(), **{"data.scale": config_lib.ScaleConfig("constant", 0.0, 0.8)})
-    memo = config_lib.replace(base, **{"data.scale.memonet_output": True})
-    rng = np.random.default_rng(2)
-    a = rng.uniform(0, 6.3, 3)
-    rot = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
-    frame = Frame(jnp.asarray(rng.normal(size=(3, 2)), jnp.float32), jnp.asarray(rot, jnp.float32),
-                  jnp.full((3,), 0.8, jnp.float32))
-    x = jnp.asarray(rng.normal(size=(3, 5, 2)), jnp.float32)
-    assert model.output_frame(frame, base) is frame
-    o = np.asarray(frame.origin)[:, None]
-    ref = np.asarray(to_world(x, frame))
-    np.testing.assert_allclose(np.asarray(to_world(x, model.output_frame(frame, memo))),
-                               o + 0.8 * (ref - o), rtol=1e-5, atol=1e-6)
-
-
 def test_kinematic_path_by_hand_and_against_a_solved_quadratic():
     """x(t) = v t + (y - v T)(t/T)^2: by hand for T = 2, and for T = 12 the quadratic through
     x(0) = 0 with x'(0) = v and x(T) = y, solved as a linear system in numpy."""

@@ -90,7 +90,7 @@ def test_a_fetched_model_loads_and_predicts_like_the_checkout(zoo):
     import jax
     import numpy as np
 
-    from dpiu_jax.evaluation import load_checkpoint
+    from dpiu_jax.models import load_checkpoint
     from dpiu_jax.predictor import Predictor
     cfg, params, _, _ = load_checkpoint(NAME)
     ref = load_checkpoint(helpers.ROOT / "checkpoints" / NAME)

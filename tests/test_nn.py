@@ -142,29 +142,27 @@ def test_addresser_cosine_matches_numpy():
 def test_fused_decode_dest_matches_module_decode():
     from dpiu_jax.nn import intention
     rng = np.random.default_rng(1)
-    for two_stage in (True, False):
-        net = IntentionNet(window=5, feat_dim=8, conv_channels=4, mlp_hidden=(16, 12),
-                           two_stage=two_stage)
-        b, l, m = 3, 7, 10
-        args = (jnp.ones((b, 5, 2)), jnp.ones((b, 2, 5, 2)), jnp.ones((b, 2), bool), jnp.ones((b, 2, 2)))
-        p = net.init(jax.random.key(2), *args)
-        key = jnp.asarray(rng.normal(size=(b, 16)), jnp.float32)
-        bank = jnp.asarray(rng.normal(size=(m, 8)), jnp.float32)
-        past = jnp.asarray(rng.normal(size=(b, 5, 2)), jnp.float32)
-        idx = jnp.asarray(rng.integers(-1, m, (b, l)))
-        want, _ = net.apply(p, jnp.broadcast_to(key[:, None], (b, l, 16)), bank[idx],
-                            jnp.broadcast_to(past[:, None], (b, l, 5, 2)), method=IntentionNet.decode)
-        for rows in (1, 4096):                 # several agent chunks / one chunk
-            old, intention.DECODE_ROWS = intention.DECODE_ROWS, rows
-            try:
-                got = jax.jit(lambda p, k, v, i, pa: net.apply(
-                    p, k, v, i, pa, method=IntentionNet.decode_dest))(p, key, bank, idx, past)
-            finally:
-                intention.DECODE_ROWS = old
-            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
-        got = net.apply(p, key[:1], bank, idx[:1, :2], past[:1],                  # B*L <= M
-                        method=IntentionNet.decode_dest)
-        np.testing.assert_allclose(got, want[:1, :2], rtol=1e-5, atol=1e-5)
+    net = IntentionNet(window=5, feat_dim=8, conv_channels=4, mlp_hidden=(16, 12))
+    b, l, m = 3, 7, 10
+    args = (jnp.ones((b, 5, 2)), jnp.ones((b, 2, 5, 2)), jnp.ones((b, 2), bool), jnp.ones((b, 2, 2)))
+    p = net.init(jax.random.key(2), *args)
+    key = jnp.asarray(rng.normal(size=(b, 16)), jnp.float32)
+    bank = jnp.asarray(rng.normal(size=(m, 8)), jnp.float32)
+    past = jnp.asarray(rng.normal(size=(b, 5, 2)), jnp.float32)
+    idx = jnp.asarray(rng.integers(-1, m, (b, l)))
+    want, _ = net.apply(p, jnp.broadcast_to(key[:, None], (b, l, 16)), bank[idx],
+                        jnp.broadcast_to(past[:, None], (b, l, 5, 2)), method=IntentionNet.decode)
+    for rows in (1, 4096):                 # several agent chunks / one chunk
+        old, intention.DECODE_ROWS = intention.DECODE_ROWS, rows
+        try:
+            got = jax.jit(lambda p, k, v, i, pa: net.apply(
+                p, k, v, i, pa, method=IntentionNet.decode_dest))(p, key, bank, idx, past)
+        finally:
+            intention.DECODE_ROWS = old
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
+    got = net.apply(p, key[:1], bank, idx[:1, :2], past[:1],                  # B*L <= M
+                    method=IntentionNet.decode_dest)
+    np.testing.assert_allclose(got, want[:1, :2], rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.slow
@@ -192,10 +190,9 @@ def test_social_encoder_matches_the_literal_equations():
 
 @pytest.mark.slow
 def test_packed_neighbours_give_the_literal_social_features():
-    """`nbr_fraction` packs the valid neighbours before their trajectory encoder and
-    `pair_fraction` the valid pairs before the edge MLP; the output equals the literal
-    equations both when they fit (packed paths) and when a batch has more valid neighbours or
-    pairs than packed rows (dense fallbacks), gradients included."""
+    """`nbr_fraction` packs the valid neighbours before their trajectory encoder; the output
+    equals the literal equations both when they fit (the packed path) and when a batch has
+    more valid neighbours than packed rows (the dense fallback), gradients included."""
     from reference_nets import LiteralSocialEncoder
     rng = np.random.default_rng(5)
     past = jnp.asarray(rng.normal(size=(6, 8, 2)), jnp.float32)
@@ -206,8 +203,8 @@ def test_packed_neighbours_give_the_literal_social_features():
     for mask in (few, jnp.ones((6, 5), bool)):                         # packed, then fallback
         ref = lit.apply(p, past, nbr, mask)
         g_ref = jax.grad(lambda p: (lit.apply(p, past, nbr, mask) ** 2).sum())(p)
-        for frac, pairs in ((0.0, 0.0), (0.4, 0.0), (0.4, 0.25), (0.0, 0.25)):
-            enc = SocialEncoder(8, 4, 1, nbr_fraction=frac, pair_fraction=pairs)
+        for frac in (0.0, 0.4):
+            enc = SocialEncoder(8, 4, 1, nbr_fraction=frac)
             np.testing.assert_allclose(enc.apply(p, past, nbr, mask), ref, rtol=1e-5, atol=1e-6)
             g = jax.grad(lambda p: (enc.apply(p, past, nbr, mask) ** 2).sum())(p)
             for a, b in zip(jax.tree.leaves(g_ref), jax.tree.leaves(g)):

@@ -14,8 +14,9 @@ import jax
 import numpy as np
 import pytest
 
-from helpers import largest_data_file, random_batch, tiny_config, xor_middle
-from dpiu_jax import compile_cache, memory, model
+from helpers import largest_data_file, random_batch, random_model, xor_middle
+from dpiu_jax import compile_cache, model
+from dpiu_jax import models
 from dpiu_jax.predictor import BUCKETS, Predictor, select_neighbours
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,14 +54,7 @@ print(json.dumps(out))
 def _tiny_predictor():
     """The tiny test config with random parameters (shapes from eval_shape: no eager init)
     and random banks."""
-    cfg = tiny_config()
-    rng = np.random.default_rng(0)
-    shapes = jax.eval_shape(lambda key: model.init_params(key, cfg), jax.random.key(0))
-    params = jax.tree.map(lambda s: rng.normal(0, 0.3, s.shape).astype(s.dtype), shapes)
-    f, cap = cfg.model.feat_dim, cfg.memory.capacity
-    banks = tuple(memory.Bank(*(rng.normal(0, 1, (cap, d)).astype(np.float32)
-                                for d in (2 * f, f, 2, 2)), np.ones(cap, bool))
-                  for _ in cfg.model.windows)
+    cfg, params, banks = random_model()
     return Predictor(cfg, params, banks)
 
 
@@ -239,9 +233,9 @@ def test_prepared_models_are_read_back_bit_for_bit_and_never_hide_damage(program
     from dpiu_jax import checkpoint
     ckpt = tmp_path / "apolloscape"
     shutil.copytree(ROOT / "checkpoints" / "apolloscape", ckpt)
-    cfg, params, banks, meta = evaluation.load_checkpoint(ckpt)
+    cfg, params, banks, meta = models.load_checkpoint(ckpt)
     ref = jax.device_get((params, evaluation.ready_banks(params, banks, cfg)))
-    models = program_cache.parent / "dpiu-models"
+    prepared = program_cache.parent / "dpiu-models"
 
     def same(got):
         g_cfg, g_params, g_banks, g_meta = got
@@ -253,13 +247,13 @@ def test_prepared_models_are_read_back_bit_for_bit_and_never_hide_damage(program
             np.testing.assert_array_equal(a, b)
 
     same(load_prepared(ckpt))                                      # built, then written
-    (cached,) = models.glob("*.pkl")
+    (cached,) = prepared.glob("*.pkl")
     with monkeypatch.context() as m:                               # read back: no checkpoint read
-        m.setattr(evaluation, "load_checkpoint", lambda *a, **k: pytest.fail("restored again"))
+        m.setattr(models, "load_resolved", lambda *a, **k: pytest.fail("restored again"))
         same(load_prepared(ckpt))
     xor_middle(cached)                                             # damaged cache: rebuilt
     same(load_prepared(ckpt))
-    assert list(models.glob("*.pkl")) == [cached] and not list(models.glob(".*tmp"))
+    assert list(prepared.glob("*.pkl")) == [cached] and not list(prepared.glob(".*tmp"))
     xor_middle(largest_data_file(ckpt))                            # damaged checkpoint: refused
     with pytest.raises(checkpoint.CheckpointError, match="is damaged"):
         load_prepared(ckpt)

@@ -74,33 +74,33 @@ def test_greedy_facility_matches_numpy_and_never_picks_padding():
     assert not any(tuple(r) in padded for r in got)
 
 
-@pytest.mark.parametrize("method", ["kmeans", "kmedians"])
-def test_restarts_keep_the_run_of_lowest_objective(method):
+def test_restarts_keep_the_run_of_lowest_objective():
     x, w = jnp.asarray(cloud(2)[0]), jnp.asarray(cloud(2)[1])
     key = jax.random.key(7)
-    best_c, _ = selection.select_centers(x, w, key, 5, 10, method, restarts=6)
-    runs = [selection.select_centers(x, w, k, 5, 10, method)[0]
+    best_c, _ = selection.select_centers(x, w, key, 5, 10, "kmeans", restarts=6)
+    runs = [selection.select_centers(x, w, k, 5, 10, "kmeans")[0]
             for k in jax.random.split(key, 6)]
-    objs = [float(selection.objective(x, w, c, squared=method == "kmeans")) for c in runs]
+    objs = [float(selection.objective(x, w, c, squared=True)) for c in runs]
     np.testing.assert_allclose(np.asarray(best_c), np.asarray(runs[int(np.argmin(objs))]), atol=1e-6)
 
 
 @pytest.mark.slow
 def test_temperature_is_a_rescaling_of_the_scale_weights_and_variants_run_in_the_chain():
-    """With omega applied in the merge only, scores / T give exactly the chain of omega / T
-    (halving is exact in floating point); the selection variants give K finite intentions with
-    probabilities summing to 1."""
+    """Without the prior (omega then acts in the merge only), scores / T give exactly the chain
+    of omega / T (halving is exact in floating point); with it, the selection variants give K
+    finite intentions with probabilities summing to 1."""
     rng = np.random.default_rng(3)
     coarse = tuple(jnp.asarray(rng.normal(0, 3, (4, n, 2)), jnp.float32) for n in (30, 36, 42))
     scores = tuple(jnp.asarray(rng.uniform(-1, 1, (4, n)), jnp.float32) for n in (30, 36, 42))
     cfg = IntentConfig(num_retrieved=(30, 36, 42), num_intentions=8, num_clusters=(3, 4, 5),
-                       omega=(8.0, 7.0, 6.0), omega_in_prior=False)
+                       omega=(8.0, 7.0, 6.0))
     key = jax.random.key(0)
-    a = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, temperature=2.0), 8)
-    b = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, omega=(4.0, 3.5, 3.0)), 8)
+    flat = config_lib.replace(cfg, use_prior=False)
+    a = intent.predict_intentions(coarse, scores, key, config_lib.replace(flat, temperature=2.0), 8)
+    b = intent.predict_intentions(coarse, scores, key, config_lib.replace(flat, omega=(4.0, 3.5, 3.0)), 8)
     np.testing.assert_array_equal(np.asarray(a[0]), np.asarray(b[0]))
     np.testing.assert_array_equal(np.asarray(a[1]), np.asarray(b[1]))
-    for ov in ({"selection": "kmedians"}, {"selection": "facility"},
+    for ov in ({"selection": "facility"},
                {"selection_restarts": 4}, {"temperature": 0.5}):
         ints, probs = intent.predict_intentions(coarse, scores, key, config_lib.replace(cfg, **ov), 8)
         assert ints.shape == (4, 8, 2) and np.isfinite(np.asarray(ints)).all()

@@ -3,7 +3,6 @@ a damaged copy is refused with one error naming the checkpoint and the array."""
 from __future__ import annotations
 
 import hashlib
-import json
 import shutil
 from pathlib import Path
 
@@ -13,7 +12,7 @@ import pytest
 
 from dpiu_jax import model
 from dpiu_jax.data import iterate_batches, load_split
-from dpiu_jax.evaluation import load_checkpoint
+from dpiu_jax.models import load_checkpoint
 from dpiu_jax.model_files import size_mb
 from dpiu_jax import checkpoint
 from helpers import largest_data_file, xor_middle
@@ -102,28 +101,21 @@ def test_damaged_checkpoint_is_refused(tmp_path):
     load_checkpoint(src)                                         # the original still loads
 
 
-@pytest.mark.slow
-def test_retrained_rows_of_a_two_run_model_repeat_both_chain_runs():
-    """scripts/ablation_args.py: where the shipped model went through the chain stage twice
-    (SDD), a retrained Table VI row runs the first run's settings, then the shipped ones on
-    top; a one-run model (hotel) gets no second run, and no_inclination no chain run at all."""
+def test_retrained_table_vi_rows_are_the_recipe_with_one_part_off():
+    """scripts/ablation_args.py: a retrained row trains the dataset's own recipe with the part
+    off (no --set of any recipe field but the part, the window and, without the inclination
+    the chain stage trains, the chain runs)."""
     import importlib.util
     spec = importlib.util.spec_from_file_location("ablation_args", ROOT / "scripts" / "ablation_args.py")
     ab = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ab)
-    shipped = ab.flat(ab.shipped("sdd"))
 
-    def pairs(argv):
-        return dict(a.split("=", 1) for a in argv[1::2])
+    def sets(argv):
+        return [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
 
-    first, second = pairs(ab.args("sdd", "no_dropout", "chain")), pairs(ab.args("sdd", "no_dropout", "chain2"))
-    for k, v in ab.TWO_RUNS["sdd"].items():
-        assert first[k] == repr(v) and second[k] == repr(shipped[k]) != first[k]
-    assert {k: v for k, v in first.items() if k not in ab.TWO_RUNS["sdd"]} == \
-        {k: v for k, v in second.items() if k not in ab.TWO_RUNS["sdd"]}
-    assert second["intent.use_dropout"] == "False"
-    assert ab.args("hotel", "no_dropout", "chain2") == [] == ab.args("sdd", "no_inclination", "chain2")
-    # a retrained row is evaluated with the shipped model's kinematic weight (its metadata's)
-    meta_w = json.loads((ROOT / "checkpoints" / "sdd" / "1" / "meta" / "metadata").read_text())[
-        "config"]["model"]["kinematic_weight"]
-    assert ab.args("sdd", "no_dropout", "infer") == [f"model.kinematic_weight={meta_w!r}"]
+    assert sets(ab.args("sdd", "no_dropout", "train")) == ["train.init_stage='addr_warm'",
+                                                          "intent.use_dropout=False"]
+    assert sets(ab.args("sdd", "no_inclination", "train"))[-2:] == ["intent.use_inclination=False",
+                                                                   "train.chain=()"]
+    assert ab.args("univ", "no_multiscale", "train") == ["--dataset", "univ", "--set", "model.windows=(8,)"]
+    assert ab.args("sdd", "no_dropout", "off") == ["intent.use_dropout=False"]

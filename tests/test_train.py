@@ -9,6 +9,7 @@ import pytest
 
 from helpers import ROOT, tiny_config
 from dpiu_jax import checkpoint, evaluation, model
+from dpiu_jax import models
 from dpiu_jax import config as config_lib
 from dpiu_jax.data import load_split
 from dpiu_jax.train import loop, stages
@@ -18,13 +19,14 @@ def _leaves(tree):
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
 
 
+@pytest.mark.slow     # the tiny training (`trained`) takes minutes
 def test_train_then_evaluate_end_to_end(trained):
-    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    cfg, params, banks, meta = models.load_checkpoint(trained)
     assert cfg == tiny_config()
     assert meta["versions"]["jax"] == jax.__version__ and meta["data"]["dataset"] == "synthetic"
     assert set(meta["seconds"]) == {"ae", "bank", "addr_warm", "addr", "gan", "chain", "joint"}
     assert set(params) == {"ae", "addr", "gen"}        # the exported model: no discriminator
-    _, p_old, _, _ = evaluation.load_checkpoint(trained, cfg_override=cfg)   # the config's shapes
+    _, p_old, _, _ = models.load_checkpoint(trained, cfg_override=cfg)   # the config's shapes
     assert set(p_old) == set(params)
     samples = load_split("synthetic", "test", None, cfg.data)
     res, preds = evaluation.evaluate_model(cfg, params, banks, samples, [2, 6])
@@ -34,29 +36,32 @@ def test_train_then_evaluate_end_to_end(trained):
     assert any(json.loads(l).get("stage") == "gan" for l in lines)
 
 
+@pytest.mark.slow     # the tiny training (`trained`) takes minutes
 def test_evaluation_is_deterministic(trained):
-    cfg, params, banks, _ = evaluation.load_checkpoint(trained)
+    cfg, params, banks, _ = models.load_checkpoint(trained)
     samples = load_split("synthetic", "test", None, cfg.data)
     a, _ = evaluation.evaluate_model(cfg, params, banks, samples, [6])
     b, _ = evaluation.evaluate_model(cfg, params, banks, samples, [6])
     assert {k: v for k, v in a.items() if k != "seconds"} == {k: v for k, v in b.items() if k != "seconds"}
 
 
+@pytest.mark.slow     # the tiny training (`trained`) takes minutes
 def test_checkpoint_round_trip(trained, tmp_path):
-    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    cfg, params, banks, meta = models.load_checkpoint(trained)
     checkpoint.save_model(tmp_path, params, banks, meta, cfg.memory.store_dtype)
-    _, p2, b2, m2 = evaluation.load_checkpoint(tmp_path)
+    _, p2, b2, m2 = models.load_checkpoint(tmp_path)
     for x, y in zip(_leaves((params, banks)), _leaves((p2, b2))):
         np.testing.assert_array_equal(x, y)
     assert m2 == meta
 
 
+@pytest.mark.slow     # the tiny training (`trained`) takes minutes
 def test_exported_mirror_bank_extends_the_plain_bank(trained, tmp_path):
     """memory.export_augment: the plain items come first and are kept as they are (the filter
     is greedy in data order); the mirrored part's destinations are the mirror images of a
     plain bank's, because eq. 9 only compares distances, which a mirror keeps."""
     from dpiu_jax import config as config_lib
-    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    cfg, params, banks, meta = models.load_checkpoint(trained)
     aug = config_lib.replace(cfg, **{"memory.export_augment": ("mirror",),
                                      "memory.export_capacity": 2 * cfg.memory.capacity})
     train, _ = loop.load_training_data(cfg, None)
@@ -74,7 +79,7 @@ def test_exported_mirror_bank_extends_the_plain_bank(trained, tmp_path):
         assert n_p < int(np.asarray(e.valid).sum()) <= n_p + n_m
     checkpoint.save_model(tmp_path, params, ext, dict(meta, config=config_lib.to_dict(aug)),
                           cfg.memory.store_dtype)
-    cfg2, _, b2, _ = evaluation.load_checkpoint(tmp_path)
+    cfg2, _, b2, _ = models.load_checkpoint(tmp_path)
     assert cfg2 == aug and b2[0].keys.shape[0] == 2 * cfg.memory.capacity
 
 
@@ -84,16 +89,17 @@ def test_a_resumed_stage_reports_the_time_of_both_runs(monkeypatch):
     from types import SimpleNamespace
     now = {"t": 100.0}
     monkeypatch.setattr(loop.time, "time", lambda: now["t"])
-    first = SimpleNamespace(meta={"stage": 0, "seconds": {}}, _clock=100.0)   # ae started at 100
+    table = tuple(SimpleNamespace(name=n) for n in stages.STAGES)
+    first = SimpleNamespace(meta={"stage": 0, "seconds": {}}, _clock=100.0, table=table)   # ae started at 100
     now["t"] = 130.0
     loop.Trainer._account_time(first)                     # a save at 130, then killed at 140
     assert first.meta["seconds"] == {"ae": 30.0}
     resumed = SimpleNamespace(meta={"stage": 0, "seconds": dict(first.meta["seconds"])},
-                              _clock=500.0)               # restored; the stage restarts at 500
+                              _clock=500.0, table=table)  # restored; the stage restarts at 500
     now["t"] = 520.0
     loop.Trainer._account_time(resumed)                   # the stage ends at 520
     assert resumed.meta["seconds"] == {"ae": 50.0}
-    done = SimpleNamespace(meta={"stage": len(stages.STAGES), "seconds": {}}, _clock=0.0)
+    done = SimpleNamespace(meta={"stage": len(stages.STAGES), "seconds": {}}, _clock=0.0, table=table)
     loop.Trainer._account_time(done)                      # after the last stage: nothing to add
     assert done.meta["seconds"] == {}
 
@@ -102,6 +108,7 @@ class _Stop(Exception):
     pass
 
 
+@pytest.mark.slow     # the tiny training (`trained`) takes minutes
 def test_unreadable_checkpoint_gives_clear_error(trained, tmp_path):
     import shutil
     bad = tmp_path / "bad"
@@ -110,9 +117,9 @@ def test_unreadable_checkpoint_gives_clear_error(trained, tmp_path):
         if f.is_file() and "state" in str(f) and f.stat().st_size > 0:
             f.write_bytes(b"garbage")
     with pytest.raises(checkpoint.CheckpointError, match="cannot be read"):
-        evaluation.load_checkpoint(bad)
+        models.load_checkpoint(bad)
     with pytest.raises(checkpoint.CheckpointError, match="no model checkpoint"):
-        evaluation.load_checkpoint(tmp_path / "nothing")
+        models.load_checkpoint(tmp_path / "nothing")
 
 
 def _run(*args):
@@ -152,8 +159,8 @@ def test_reexport_with_intent_settings_copies_networks_and_banks(trained, tmp_pa
              "--set", "model.kinematic_weight=0.5")
     assert r.returncode == 0, r.stderr
     assert "banks unchanged" in r.stdout and "kmeans_iters, omega" in r.stdout
-    cfg, params, banks, _ = evaluation.load_checkpoint(trained)
-    cfg2, p2, b2, _ = evaluation.load_checkpoint(out)
+    cfg, params, banks, _ = models.load_checkpoint(trained)
+    cfg2, p2, b2, _ = models.load_checkpoint(out)
     for x, y in zip(_leaves((params, banks)), _leaves((p2, b2))):
         np.testing.assert_array_equal(x, y)
     assert cfg2.intent.omega == (8.0, 7.0, 6.0) and cfg2.intent.kmeans_iters == 3
@@ -211,7 +218,7 @@ def test_precomputed_frozen_features_give_the_same_addresser_and_gan_steps(train
 
     from dpiu_jax.data import batch_from_samples
     from dpiu_jax.train import stages
-    cfg, params, banks, _ = evaluation.load_checkpoint(trained)
+    cfg, params, banks, _ = models.load_checkpoint(trained)
     samples = load_split("synthetic", "train", None, cfg.data)
     batch = batch_from_samples(samples, np.arange(3, 3 + cfg.train.batch_size) % len(samples),
                                cfg.train.batch_size)
@@ -232,11 +239,12 @@ def test_precomputed_frozen_features_give_the_same_addresser_and_gan_steps(train
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.slow     # the tiny training (`trained`) takes minutes
 def test_int8_banks_round_trip_within_half_a_step(trained, tmp_path):
     """memory.store_dtype='int8': every key and value comes back within half a quantisation
     step of its row (max |x| / 127 / 2, plus float16 rounding of the scale), the valid mask and
     the networks exactly (the size is measured on the real checkpoints, not here)."""
-    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    cfg, params, banks, meta = models.load_checkpoint(trained)
     full = model.empty_banks(cfg, exported=True)
     from dpiu_jax import memory
     banks = tuple(memory.pad(b, f.valid.shape[0]) for b, f in zip(banks, full))
@@ -252,12 +260,13 @@ def test_int8_banks_round_trip_within_half_a_step(trained, tmp_path):
             assert (np.abs(a - c) <= 0.5 * step * 1.01 + 1e-6).all()
 
 
+@pytest.mark.slow     # the tiny training (`trained`) takes minutes
 @pytest.mark.parametrize("store", ["float16", "int8"])
 def test_as_stored_banks_are_what_a_saved_model_loads(trained, tmp_path, store):
     """`checkpoint.as_stored`, which the chain and joint stages train and validate on, gives
     the very floats that saving and loading a model checkpoint does, and they differ from the
     float32 banks (so validating on the float32 ones would measure another model)."""
-    cfg, params, banks, meta = evaluation.load_checkpoint(trained)
+    cfg, params, banks, meta = models.load_checkpoint(trained)
     rng = np.random.default_rng(0)
     banks = tuple(b._replace(keys=np.asarray(b.keys) + rng.normal(0, 1e-3, b.keys.shape).astype(np.float32))
                   for b in banks)
@@ -364,14 +373,15 @@ def test_a_kill_then_a_full_disk_and_the_resume_stays_exact(trained, tmp_path, m
     assert not list((tmp_path / "ckpt").glob("*tmp*"))
     monkeypatch.undo()
     loop.train_and_evaluate(tiny_config(), tmp_path, progress=False, log=lambda *_: None)
-    _, p_ref, b_ref, _ = evaluation.load_checkpoint(trained)
-    _, p_res, b_res, _ = evaluation.load_checkpoint(tmp_path)
+    _, p_ref, b_ref, _ = models.load_checkpoint(trained)
+    _, p_res, b_res, _ = models.load_checkpoint(tmp_path)
     for x, y in zip(_leaves((p_ref, b_ref)), _leaves((p_res, b_res))):
         np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow     # the tiny training (`trained`) takes minutes
 def test_k_above_the_models_intentions_is_said_in_the_users_terms(trained):
-    cfg, params, banks, _ = evaluation.load_checkpoint(trained)
+    cfg, params, banks, _ = models.load_checkpoint(trained)
     samples = load_split("synthetic", "test", None, cfg.data)
     n = cfg.intent.num_intentions
     with pytest.raises(ValueError, match=f"k = {n + 1} futures asked for, but this model gives 1 to {n} per agent"):
@@ -413,14 +423,14 @@ def test_init_from_a_trained_model_runs_only_the_chain_stage(trained, tmp_path):
                                                "train.chain_holdout": "scene_time"})
     meta = loop.train_and_evaluate(cfg, tmp_path, init_from=str(trained), progress=False,
                                    log=lambda *_: None)
-    _, p0, b0, m0 = evaluation.load_checkpoint(trained)
+    _, p0, b0, m0 = models.load_checkpoint(trained)
     assert meta["init_from"] == str(trained)
     # the inherited stages keep their recorded times; this run's own add to theirs
     assert set(meta["seconds"]) == set(m0["seconds"]) | {"chain", "joint"}
     for stage, t in m0["seconds"].items():
         assert (meta["seconds"][stage] >= t) if stage in ("chain", "joint") else \
             (meta["seconds"][stage] == t), stage
-    c1, p1, b1, _ = evaluation.load_checkpoint(tmp_path)
+    c1, p1, b1, _ = models.load_checkpoint(tmp_path)
     assert c1.model.addresser == "attention"
     for part in ("ae", "gen"):
         for x, y in zip(_leaves(p0[part]), _leaves(p1[part])):
@@ -444,14 +454,14 @@ def test_init_stage_retrains_that_stage_and_the_later_ones_from_fresh_networks(t
     cfg = config_lib.replace(tiny_config(), **{"train.init_stage": "addr_warm"})
     log = []
     tr = loop.Trainer(cfg, tmp_path, init_from=str(trained), progress=False, log=log.append)
-    _, p0, b0, m0 = evaluation.load_checkpoint(trained)
+    _, p0, b0, m0 = models.load_checkpoint(trained)
     start = loop.fresh_run(cfg)
     for part, key in (("ae", "ae_best"), ("addr", "addr_best"), ("gen", "gen_best")):
         want = p0[part] if part == "ae" else start[key]
         for x, y in zip(_leaves(want), _leaves(tr.run[key])):
             np.testing.assert_array_equal(x, y)
     meta = tr.run_all()
-    _, p1, b1, _ = evaluation.load_checkpoint(tmp_path)
+    _, p1, b1, _ = models.load_checkpoint(tmp_path)
     for x, y in zip(_leaves(p0["ae"]), _leaves(p1["ae"])):
         np.testing.assert_array_equal(x, y)
     for x, y in zip(_leaves(b0), _leaves(b1)):
@@ -468,7 +478,7 @@ def test_init_stage_retrains_that_stage_and_the_later_ones_from_fresh_networks(t
              "--no-progress")
     assert r.returncode == 0, r.stderr[-2000:]
     assert "[chain] epoch" in r.stdout and "[addr_warm]" not in r.stdout and "[gan]" not in r.stdout
-    assert evaluation.load_checkpoint(tmp_path / "next")[0].train.init_stage == "chain"
+    assert models.load_checkpoint(tmp_path / "next")[0].train.init_stage == "chain"
     bad = config_lib.replace(tiny_config(), **{"train.init_stage": "ae"})
     with pytest.raises(ValueError, match="train.init_stage must be one of"):
         loop.Trainer(bad, tmp_path / "bad", init_from=str(trained), progress=False,
@@ -483,7 +493,7 @@ def test_cli_init_from_takes_the_models_config(trained, tmp_path):
     r = _run("train.py", "--init-from", str(trained), "--workdir", str(wd), "--no-progress",
              "--set", "train.chain=({'epochs': 1, 'lr': 0.0005, 'weights': (1.0, 0.5, 0.5)},)")
     assert r.returncode == 0, r.stderr[-2000:]
-    cfg, _, _, meta = evaluation.load_checkpoint(wd)
+    cfg, _, _, meta = models.load_checkpoint(wd)
     run = config_lib.ChainRun(epochs=1, lr=0.0005, weights=(1.0, 0.5, 0.5))
     assert cfg == config_lib.replace(tiny_config(), **{"train.chain": (run,)})
     assert {"ae", "addr", "gan", "chain", "joint"} <= set(meta["seconds"])
@@ -518,12 +528,12 @@ def test_chain_select_nll_keeps_the_epoch_of_the_lowest_validation_likelihood(tr
     assert [r["epoch"] for r in chain] == [0, 1, 2, 3]
     assert all(r["val_score"] == r["val_nll"] and "val_intent_minFDE" in r for r in chain)
     assert meta["best"]["chain"] == min(r["val_nll"] for r in chain)
-    c0, p0, b0, _ = evaluation.load_checkpoint(trained)         # the stage's start
+    c0, p0, b0, _ = models.load_checkpoint(trained)         # the stage's start
     _, val = loop.load_training_data(c0, None, val_max=1024)
     grid = evaluation.calibration(c0, p0, b0, val, evaluation.bandwidth_grid(val))
     assert chain[0]["val_nll_uniform"] == pytest.approx(float(np.min(grid["nll_uniform"])), rel=1e-5)
     h = float(grid["bandwidths"][int(np.argmin(grid["nll_uniform"]))])
-    c1, p1, b1, _ = evaluation.load_checkpoint(tmp_path)
+    c1, p1, b1, _ = models.load_checkpoint(tmp_path)
     kept = evaluation.calibration(c1, p1, b1, val, [h])
     assert float(kept["nll_inclination"][0]) == pytest.approx(meta["best"]["chain"], rel=1e-5)
     bad = config_lib.ChainRun(select="fde")

@@ -5,7 +5,7 @@ import numpy as np
 
 from helpers import random_batch
 from dpiu_jax.config import DataConfig, ScaleConfig
-from dpiu_jax.transforms import future_to_frame, normalize, random_rotate, to_world
+from dpiu_jax.transforms import future_to_frame, normalize, to_world
 
 
 def _cfgs():
@@ -58,16 +58,3 @@ def test_future_never_enters_model_inputs():
             got, frame = normalize(b._replace(fut=fut), cfg)
             for x, y in zip(jax.tree.leaves((ref, ref_frame)), jax.tree.leaves((got, frame))):
                 np.testing.assert_array_equal(x, y)
-
-
-def test_random_rotation_preserves_geometry():
-    b = random_batch(np.random.default_rng(4))
-    r = random_rotate(b, jax.random.key(0))
-    full = lambda x: np.concatenate([x.obs, x.fut], 1)
-    d0 = np.linalg.norm(np.diff(full(b), axis=1), axis=-1)
-    d1 = np.linalg.norm(np.diff(np.asarray(full(r)), axis=1), axis=-1)
-    np.testing.assert_allclose(d0, d1, rtol=1e-4, atol=1e-4)
-    np.testing.assert_allclose(r.obs[:, -1], b.obs[:, -1], atol=1e-5)
-    nd0 = np.linalg.norm(b.nbr[:, :, -1] - b.obs[:, None, -1], axis=-1)
-    nd1 = np.linalg.norm(np.asarray(r.nbr)[:, :, -1] - np.asarray(r.obs)[:, None, -1], axis=-1)
-    np.testing.assert_allclose(nd0, nd1, rtol=1e-4, atol=1e-4)

@@ -19,7 +19,7 @@ import helpers
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def readme_example(heading: str = "### As a library") -> str:
+def readme_example(heading: str = "## As a library") -> str:
     text = (ROOT / "README.md").read_text()
     section = text.split(heading, 1)[1]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
@@ -58,7 +58,7 @@ def test_wheel_installs_and_runs_the_readme_example(tmp_path, data_root):
     code = ("import dpiu_jax.model as _m, pathlib\n"
             f"assert not str(pathlib.Path(_m.__file__)).startswith({str(ROOT)!r}), _m.__file__\n"
             + code + "\nprint('ok', pred.traj.shape)\n")
-    online = readme_example("### Online use")
+    online = readme_example("## Forecast with a shipped model")
     assert online.count('Predictor.load("sdd")') == 1
     online += "\nprint('ok', out.traj.shape)\n"
     work = tmp_path / "elsewhere"
@@ -82,7 +82,7 @@ def test_wheel_installs_and_runs_the_readme_example(tmp_path, data_root):
     assert r.returncode == 0, r.stderr[-3000:]
     assert "ok (3, 20, 12, 2)" in r.stdout
 
-    for script in ("dpiu-train", "dpiu-evaluate"):
+    for script in ("dpiu-train", "dpiu-evaluate", "dpiu-predict"):
         r = run(str(venv / "bin" / script), "--help", cwd=work)
         assert r.returncode == 0 and "usage:" in r.stdout, (script, r.stderr[-1000:])
     # the wheel finds its own dataset configs (no checkout on the path)

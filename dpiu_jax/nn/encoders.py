@@ -59,7 +59,7 @@ class SocialEncoder(nn.Module):
     MLP([v_i, v_j, Dense(p_j - p_i)]) with p the last observed positions (eq. 4); a round sets
     v_i = MLP(mean_j e_ij) (eq. 5) and e_ij = MLP([v_i, v_j]) (eq. 6). Means run over valid
     senders only, so padding never changes an output. The computation is `social_encode`.
-    `nbr_fraction` / `pair_fraction` (ModelConfig) pack the valid neighbours / pairs.
+    `nbr_fraction` (ModelConfig) packs the valid neighbours.
 
     Args:
       past: [B, T, 2] target past (normalised frame).
@@ -71,7 +71,6 @@ class SocialEncoder(nn.Module):
     conv_channels: int = 16
     rounds: int = 1
     nbr_fraction: float = 0.0
-    pair_fraction: float = 0.0
 
     def setup(self):
         f = self.feat_dim
@@ -90,8 +89,7 @@ class SocialEncoder(nn.Module):
 
     def __call__(self, past: jax.Array, nbr: jax.Array, nbr_mask: jax.Array) -> jax.Array:
         rows = math.ceil(self.nbr_fraction * nbr.shape[0] * nbr.shape[1])
-        pairs = math.ceil(self.pair_fraction * nbr.shape[0] * (nbr.shape[1] + 1) ** 2)
-        return social_encode(self.weights(), past, nbr, nbr_mask, rows, pairs)
+        return social_encode(self.weights(), past, nbr, nbr_mask, rows)
 
 
 # ------------------------------------------------------------ the social encoder's computation
@@ -100,47 +98,23 @@ class SocialEncoder(nn.Module):
 # only for the target node, the one output read.
 
 
-def _mean_messages(layers, vi, vj, mask, extra=None, rows: int = 0):
+def _mean_messages(layers, vi, vj, mask, extra=None):
     """Mean over valid senders j of the edge MLP `layers` on the pair features
     [v_i; v_j (; extra_ij)], without building the pair features (the first layer split by rows).
 
     vi: [B, I, F] receivers' rows i; vj: [B, J, F]; mask: [B, I, J] 1 for valid pairs;
     extra: None or (x [B, I, J, E], w [E, H0]), further inputs whose first-layer contribution is
-    x @ w. Returns [B, I, out] (zeros for a row without a valid pair). With 0 < rows < B * I * J
-    the MLP runs only on the valid pairs, packed into `rows` rows and summed per receiver by
-    `segment_sum` (a batch with more valid pairs takes the dense path, `lax.cond`)."""
+    x @ w. Returns [B, I, out] (zeros for a row without a valid pair)."""
     f = vi.shape[-1]
     k0 = layers[0].w
     ai = vi @ k0[:f] + layers[0].b                                         # [B, I, H0]
     aj = vj @ k0[f:2 * f]                                                   # [B, J, H0]
-    b, i, j = ai.shape[0], ai.shape[1], aj.shape[1]
     denom = jnp.maximum(mask.sum(2), 1.0)[..., None]                        # [B, I, 1]
-
-    def dense(_):
-        h = ai[:, :, None] + aj[:, None]
-        if extra is not None:
-            h = h + extra[0] @ extra[1]
-        e = mlp(layers, jax.nn.relu(h), first=1)                            # [B, I, J, out]
-        return (e * mask[..., None]).sum(2) / denom
-
-    if not 0 < rows < b * i * j:
-        return dense(None)
-    flat = mask.reshape(-1) > 0
-    count = jnp.sum(flat)
-
-    def packed(_):
-        idx = jnp.nonzero(flat, size=rows, fill_value=0)[0]                 # [rows]
-        bb, ii, jj = idx // (i * j), (idx // j) % i, idx % j
-        h = ai[bb, ii] + aj[bb, jj]
-        if extra is not None:
-            h = h + extra[0].reshape(b * i * j, -1)[idx] @ extra[1]
-        e = mlp(layers, jax.nn.relu(h), first=1)                            # [rows, out]
-        e = jnp.where((jnp.arange(rows) < count)[:, None], e, 0.0)
-        total = jax.ops.segment_sum(e, bb * i + ii, num_segments=b * i,
-                                    indices_are_sorted=True)
-        return total.reshape(b, i, -1) / denom
-
-    return jax.lax.cond(count <= rows, packed, dense, None)
+    h = ai[:, :, None] + aj[:, None]
+    if extra is not None:
+        h = h + extra[0] @ extra[1]
+    e = mlp(layers, jax.nn.relu(h), first=1)                                # [B, I, J, out]
+    return (e * mask[..., None]).sum(2) / denom
 
 
 def _node_features(w: STWeights, past, nbr, nbr_mask, nbr_rows: int) -> jax.Array:
@@ -168,12 +142,9 @@ def _node_features(w: STWeights, past, nbr, nbr_mask, nbr_rows: int) -> jax.Arra
     return jnp.concatenate([v0, vn.reshape(b, n, -1)], 1)
 
 
-def social_encode(w: SocialWeights, past, nbr, nbr_mask, nbr_rows: int = 0,
-                  pair_rows: int = 0) -> jax.Array:
+def social_encode(w: SocialWeights, past, nbr, nbr_mask, nbr_rows: int = 0) -> jax.Array:
     """`SocialEncoder` on its weights: past [B, T, 2], nbr [B, N, T, 2], nbr_mask [B, N]
-    -> [B, F] (eq. 3-6). `nbr_rows`: see `_node_features` (0: every neighbour slot);
-    `pair_rows`: the all-pairs edge layers run on at most that many valid (i, j) pairs, packed
-    (`_mean_messages`; 0: on all B (N+1)^2 pairs)."""
+    -> [B, F] (eq. 3-6). `nbr_rows`: see `_node_features` (0: every neighbour slot)."""
     nodes = jnp.concatenate([past[:, None], nbr], axis=1)                   # [B, N+1, T, 2]
     mask = jnp.concatenate([jnp.ones_like(nbr_mask[:, :1]), nbr_mask], 1).astype(past.dtype)
     v = _node_features(w.node_encoder, past, nbr, nbr_mask, nbr_rows)
@@ -190,12 +161,10 @@ def social_encode(w: SocialWeights, past, nbr, nbr_mask, nbr_rows: int = 0,
 
     rows = v if rounds > 0 else v[:, :1]        # the last edge layer: only the target's row
     r = rows.shape[1]
-    msg = _mean_messages(w.edge_init, rows, v, m_ij[:, :r], (emb[0][:, :r], emb[1]), pair_rows)
+    msg = _mean_messages(w.edge_init, rows, v, m_ij[:, :r], (emb[0][:, :r], emb[1]))
     for k in range(rounds):
         v = mlp(w.nodes[k], msg)
         rows = v if k < rounds - 1 else v[:, :1]
         r = rows.shape[1]
-        # the target-only last layer stays dense: its pairs are few, and mostly valid
-        msg = _mean_messages(w.edges[k], rows, v, m_ij[:, :r], None,
-                             pair_rows if k < rounds - 1 else 0)
+        msg = _mean_messages(w.edges[k], rows, v, m_ij[:, :r])
     return mlp(w.node_out, msg)[:, 0]

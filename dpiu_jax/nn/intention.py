@@ -2,7 +2,7 @@
 (eq. 2-8, method-notes §2.2, A2-A3)."""
 from __future__ import annotations
 
-from typing import NamedTuple, Optional, Sequence
+from typing import NamedTuple, Sequence
 
 import flax.linen as nn
 import jax
@@ -13,12 +13,12 @@ from dpiu_jax.nn.layers import MLP, Affine, mlp
 
 
 class DecoderWeights(NamedTuple):
-    """D_int's parameters: the first stage's MLPs and, with two stages, the residual encoder
-    and the second stage's destination MLP (the second reconstruction is never read)."""
+    """D_int's parameters: the first stage's MLPs, the residual encoder and the second
+    stage's destination MLP (the second reconstruction is never read)."""
     dest_1: tuple[Affine, ...]
     recon_1: tuple[Affine, ...]
-    residual: Optional[STWeights]
-    dest_2: Optional[tuple[Affine, ...]]
+    residual: STWeights
+    dest_2: tuple[Affine, ...]
 
 
 class IntentionNet(nn.Module):
@@ -39,22 +39,18 @@ class IntentionNet(nn.Module):
     conv_channels: int = 16
     mlp_hidden: Sequence[int] = (128, 128)
     social_rounds: int = 1
-    two_stage: bool = True
     nbr_fraction: float = 0.0     # `SocialEncoder.nbr_fraction`
-    pair_fraction: float = 0.0    # `SocialEncoder.pair_fraction`
 
     def setup(self):
         f, c, h, t = self.feat_dim, self.conv_channels, tuple(self.mlp_hidden), self.window
         self.past_encoder = STEncoder(f, c)
-        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.nbr_fraction,
-                                            self.pair_fraction)
+        self.social_encoder = SocialEncoder(f, c, self.social_rounds, self.nbr_fraction)
         self.future_encoder = STEncoder(f, c)
         self.dest_1 = MLP(3 * f, h, 2)
         self.recon_1 = MLP(3 * f, h, 2 * t)
-        if self.two_stage:
-            self.residual_encoder = STEncoder(f, c)
-            self.dest_2 = MLP(3 * f, h, 2)
-            self.recon_2 = MLP(3 * f, h, 2 * t)
+        self.residual_encoder = STEncoder(f, c)
+        self.dest_2 = MLP(3 * f, h, 2)
+        self.recon_2 = MLP(3 * f, h, 2 * t)
 
     def encode(self, past, nbr, nbr_mask):
         return jnp.concatenate([self.past_encoder(past),
@@ -68,17 +64,14 @@ class IntentionNet(nn.Module):
         z = jnp.concatenate([key, value], -1)
         dest = self.dest_1(z)
         recon = self.recon_1(z).reshape(z.shape[:-1] + (t, 2))
-        if self.two_stage:
-            d = self.residual_encoder(past - recon)
-            f_soc = key[..., self.feat_dim:]
-            z2 = jnp.concatenate([d, f_soc, value], -1)
-            dest = dest + self.dest_2(z2)
-            recon = recon + self.recon_2(z2).reshape(recon.shape)
+        d = self.residual_encoder(past - recon)
+        f_soc = key[..., self.feat_dim:]
+        z2 = jnp.concatenate([d, f_soc, value], -1)
+        dest = dest + self.dest_2(z2)
+        recon = recon + self.recon_2(z2).reshape(recon.shape)
         return dest, recon
 
     def decoder_weights(self) -> DecoderWeights:
-        if not self.two_stage:
-            return DecoderWeights(self.dest_1.weights(), self.recon_1.weights(), None, None)
         return DecoderWeights(self.dest_1.weights(), self.recon_1.weights(),
                               self.residual_encoder.weights(), self.dest_2.weights())
 
@@ -120,12 +113,10 @@ def decode_dest(w: DecoderWeights, key: jax.Array, bank_values: jax.Array, idx: 
     b, l = idx.shape
     dt = key.dtype
     idx = jnp.where(idx < 0, idx + bank_values.shape[0], idx)
-    wv = [w.dest_1[0].w[2 * f:], w.recon_1[0].w[2 * f:]]
-    if w.dest_2 is not None:
-        wv.append(w.dest_2[0].w[2 * f:])
-    wv = jnp.concatenate(wv, 1)                                              # [F, 2H (+H)]
+    wv = jnp.concatenate([w.dest_1[0].w[2 * f:], w.recon_1[0].w[2 * f:],
+                          w.dest_2[0].w[2 * f:]], 1)                         # [F, 3H]
     if b * l > bank_values.shape[0]:        # project the bank once, gather rows per chunk
-        bank_proj = bank_values.astype(dt) @ wv                              # [M, 2H (+H)]
+        bank_proj = bank_values.astype(dt) @ wv                              # [M, 3H]
         item_proj = lambda i: bank_proj[i]
     else:
         item_proj = lambda i: bank_values[i].astype(dt) @ wv
@@ -140,7 +131,7 @@ def decode_dest(w: DecoderWeights, key: jax.Array, bank_values: jax.Array, idx: 
 
 
 def _decode_dest_rows(w: DecoderWeights, key, vp, past):
-    """`decode_dest` on B agents given the per-item value projections vp [B, L, 2H (+H)]."""
+    """`decode_dest` on B agents given the per-item value projections vp [B, L, 3H]."""
     f, t = key.shape[-1] // 2, past.shape[1]
     b, l = vp.shape[:2]
     d1, r1 = w.dest_1, w.recon_1
@@ -151,8 +142,6 @@ def _decode_dest_rows(w: DecoderWeights, key, vp, past):
     a1 = key @ w1[:2 * f] + b1                                               # [B, 2H]
     h1 = jax.nn.relu(a1[:, None] + vp[..., :2 * hd])                         # [B, L, 2H]
     dest = mlp(d1, h1[..., :hd], first=1)
-    if w.dest_2 is None:
-        return dest
     recon = mlp(r1, h1[..., hd:], first=1).reshape(b, l, t, 2)
 
     # Stage 2: residual encoder over past - recon, then dest_2([d; f_soc; value]).

@@ -20,6 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dpiu_jax import config as config_lib
+from dpiu_jax import models
 from dpiu_jax import memory, model
 from dpiu_jax.config import ChainRun, Config, Stopping
 from dpiu_jax.data import iterate_batches, load_split
@@ -237,12 +238,11 @@ class Trainer:
         from its autoencoders (eq. 9), the training times of its stages are carried over (from
         a stage before "chain": of those before it), and the run goes on at
         `train.init_stage`."""
-        from dpiu_jax import evaluation
         start = self.cfg.train.init_stage
         if start not in stages.STAGES[2:]:
             raise ValueError(f"train.init_stage must be one of {stages.STAGES[2:]}, not {start!r}")
         si = stages.STAGES.index(start)
-        _, loaded, _, source = evaluation.load_checkpoint(path)
+        _, loaded, _, source = models.load_checkpoint(path)
         # the model's training time includes the stages it inherits: all of them when it goes
         # on from the whole model, those before `start` when it trains networks afresh
         seconds = source.get("seconds", {})
@@ -488,12 +488,9 @@ class Trainer:
 
     def frozen(self, rows: np.ndarray, full_scale_query: bool = False):
         """The `stages.Frozen` rows of training samples `rows` ([B] indices; with
-        `full_scale_query` only the cGAN's f_past, `query[0]`), or None when
-        batches are randomly rotated (then every step encodes and retrieves itself). The whole
-        split's is computed once per process, after the bank stage (it depends only on
-        `ae_best` and the banks, which no later stage changes)."""
-        if self.cfg.data.augment_rotate:
-            return None
+        `full_scale_query` only the cGAN's f_past, `query[0]`). The whole split's is computed
+        once per process, after the bank stage (it depends only on `ae_best` and the banks,
+        which no later stage changes)."""
         if self._frozen is None:
             t0 = time.time()
             out = map_rows(self.train, self.cfg.train.batch_size,

@@ -24,7 +24,7 @@ from dpiu_jax.kde import masked_softmax
 from dpiu_jax.batch import Batch
 from dpiu_jax.config import Config
 from dpiu_jax.nn import Addresser, Discriminator, IntentionNet
-from dpiu_jax.transforms import Inputs, future_to_frame, normalize, random_rotate
+from dpiu_jax.transforms import Inputs, future_to_frame, normalize
 
 STAGES = ("ae", "bank", "addr_warm", "addr", "gan", "chain", "joint")
 
@@ -44,10 +44,8 @@ def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
     return (x * m).sum() / jnp.maximum(m.sum(), 1.0)
 
 
-def prepare(batch: Batch, cfg: Config, key: jax.Array | None):
-    """Augment (training only), normalise; returns (inputs, future in the model frame, frame)."""
-    if key is not None and cfg.data.augment_rotate:
-        batch = random_rotate(batch, key)
+def prepare(batch: Batch, cfg: Config):
+    """Normalise; returns (inputs, future in the model frame, frame)."""
     inputs, frame = normalize(batch, cfg.data)
     return inputs, future_to_frame(jnp.asarray(batch.fut), frame), frame
 
@@ -72,14 +70,16 @@ def _ae_terms(ae_params, inputs: Inputs, fut, mask, cfg: Config):
 
 
 def ae_step(state, batch: Batch, key, cfg: Config):
-    inputs, fut, _ = prepare(batch, cfg, key)
+    """One autoencoder update. `key` is not drawn from (no stage-1 step is random); every
+    training step takes one."""
+    inputs, fut, _ = prepare(batch, cfg)
     loss, g = jax.value_and_grad(ae_loss)(state.params, inputs, fut, jnp.asarray(batch.mask), cfg)
     return state.apply_gradients(grads=g), loss
 
 
 def ae_eval(ae_params, batch: Batch, cfg: Config):
     """Per-row endpoint error of the full-scale autoencoder in world units: [B]."""
-    inputs, fut, frame = prepare(batch, cfg, None)
+    inputs, fut, frame = prepare(batch, cfg)
     net = model.modules(cfg).ae[0]
     si = model.scale_inputs(inputs, net.window)
     dest, _, _, _ = net.apply(ae_params[0], si.past, si.nbr, si.nbr_mask, fut[:, -2:])
@@ -90,7 +90,7 @@ def ae_eval(ae_params, batch: Batch, cfg: Config):
 # --------------------------------------------------------------------------- stage 2: bank
 def bank_features(ae_params, batch: Batch, cfg: Config):
     """Per scale (key [B, 2F], value [B, F], start [B, 2], dest [B, 2]) for bank building."""
-    inputs, fut, _ = prepare(batch, cfg, None)
+    inputs, fut, _ = prepare(batch, cfg)
     out = []
     for net, p in zip(model.modules(cfg).ae, ae_params):
         si = model.scale_inputs(inputs, net.window)
@@ -105,10 +105,10 @@ class Frozen(NamedTuple):
     """What the frozen autoencoders give a batch in the later stages: per scale the query
     f_past^r [B, 2F] and its `intent.prefilter[r]` retrieved bank rows [B, P_r] (eq. 2-6, 9).
 
-    The encoders stop training after stage 1 and, without random rotation, a sample's
-    query and candidates are the same at every later step, so the trainer computes them once
-    for the whole training split (`frozen_features`) and gathers rows per batch instead of
-    re-encoding and re-retrieving at every step. `per_row`: `parallel.data_parallel` splits
+    The encoders stop training after stage 1 and no batch is randomly transformed, so a
+    sample's query and candidates are the same at every later step: the trainer computes them
+    once for the whole training split (`frozen_features`) and gathers rows per batch instead
+    of re-encoding and re-retrieving at every step. `per_row`: `parallel.data_parallel` splits
     it over devices like a `Batch`."""
     query: tuple
     cand: tuple
@@ -124,7 +124,7 @@ def _frozen(ae_params, banks, inputs: Inputs, cfg: Config) -> Frozen:
 
 def frozen_features(ae_params, banks, batch: Batch, cfg: Config) -> Frozen:
     """`Frozen` of a batch (no augmentation): queries and retrieved candidates per scale."""
-    return _frozen(ae_params, banks, prepare(batch, cfg, None)[0], cfg)
+    return _frozen(ae_params, banks, prepare(batch, cfg)[0], cfg)
 
 
 def addr_loss(addr_params, banks, frozen: Frozen, fut, mask, cfg: Config, warm: bool):
@@ -153,9 +153,9 @@ def addr_loss(addr_params, banks, frozen: Frozen, fut, mask, cfg: Config, warm: 
 
 def addr_step(state, ae_params, banks, batch: Batch, key, frozen: Frozen | None = None, *,
               cfg: Config, warm: bool):
-    """One addresser update. `frozen`: the batch's precomputed `Frozen` (else computed here,
-    from the augmented batch)."""
-    inputs, fut, _ = prepare(batch, cfg, key)
+    """One addresser update. `frozen`: the batch's precomputed `Frozen` (else computed here).
+    `key` is not drawn from, as in `ae_step`."""
+    inputs, fut, _ = prepare(batch, cfg)
     if frozen is None:
         frozen = _frozen(ae_params, banks, inputs, cfg)
     loss, g = jax.value_and_grad(addr_loss)(state.params, banks, frozen, fut,
@@ -165,7 +165,7 @@ def addr_step(state, ae_params, banks, batch: Batch, key, frozen: Frozen | None 
 
 def intention_eval(params, banks, batch: Batch, key, cfg: Config, k: int):
     """Per-row min-over-K endpoint error of the K intentions, world units: [B]."""
-    inputs, fut, frame = prepare(batch, cfg, None)
+    inputs, fut, frame = prepare(batch, cfg)
     ints, _ = model.intention_points(params, banks, batch, key, cfg, k)
     err = jnp.linalg.norm(ints - fut[:, None, -1], axis=-1).min(-1)
     return err * frame.scale
@@ -202,7 +202,7 @@ def _chain_data(ae_params, banks, bank_groups, inputs: Inputs, feats, groups,
 def chain_features(ae_params, banks, bank_groups, batch: Batch, groups, cfg: Config) -> ChainData:
     """`ChainData` of a batch; bank_groups: per scale [M] int (the track of every bank row),
     groups: [B] int (the batch rows' tracks)."""
-    inputs = prepare(batch, cfg, None)[0]
+    inputs = prepare(batch, cfg)[0]
     feats = model.encode({"ae": ae_params}, inputs, cfg)
     return _chain_data(ae_params, banks, bank_groups, inputs, feats, groups, cfg)
 
@@ -213,14 +213,14 @@ def chain_nearest(data: ChainData, batch: Batch, cfg: Config) -> jax.Array:
     n_scales = len(data.cand) if cfg.intent.use_multiscale else 1
     points = jnp.concatenate(data.points[:n_scales], 1)
     valid = jnp.concatenate(data.cand[:n_scales], 1) >= 0
-    _, fut, frame = prepare(batch, cfg, None)
+    _, fut, frame = prepare(batch, cfg)
     return metrics.nearest_candidate(points, valid, fut[:, -1]) * frame.scale
 
 
 def chain_logits(addr_params, banks, data: ChainData, cfg: Config):
     """The inclination's logits over every candidate of the used scales, concatenated, as eq.
     12-13 form them at inference (the addresser's scores plus its candidate head's, x omega^r
-    with `omega_in_merge`, / temperature):
+    / temperature):
     -> logits [B, N] (-inf for a missing candidate), points [B, N, 2]."""
     mods, ic = model.modules(cfg), cfg.intent
     n_scales = len(banks) if ic.use_multiscale else 1
@@ -232,8 +232,7 @@ def chain_logits(addr_params, banks, data: ChainData, cfg: Config):
         if cfg.model.candidate_hidden:
             s = s + mods.addr[r].apply(addr_params[r], q, data.points[r],
                                        method=Addresser.candidate_score)
-        if ic.omega_in_merge:
-            s = s * ic.omega[r]
+        s = s * ic.omega[r]
         s = s / ic.temperature
         ok = (c >= 0) & bank.valid[jnp.maximum(c, 0)]
         logits.append(jnp.where(ok, s, -jnp.inf))
@@ -297,7 +296,7 @@ def chain_step(state, banks, batch: Batch, data: ChainData, key, *, cfg: Config,
                weights: tuple[float, ...] = (1.0, 0.0, 0.0)):
     """One update of the addressers through the chain (`chain_loss` with one `ChainRun`'s
     `weights`); the networks that made `data` are frozen."""
-    _, fut, _ = prepare(batch, cfg, None)
+    _, fut, _ = prepare(batch, cfg)
     (loss, terms), g = jax.value_and_grad(chain_loss, has_aux=True)(
         state.params, banks, data, fut[:, -1], jnp.asarray(batch.mask), key, cfg, weights)
     return state.apply_gradients(grads=g), loss, terms
@@ -309,9 +308,10 @@ def gan_step(g_state, d_state, ae_params, batch: Batch, key, frozen: Frozen | No
     """One discriminator and one generator update, each with its own optax state (eq. 25-26).
     The generator is conditioned on the GT endpoint plus N(0, dest_noise^2) noise.
     `frozen`: the batch's precomputed `Frozen` (only `query[0]`, f_past of the full scale
-    [B, 2F], is read), else f_past is encoded here from the augmented batch."""
-    k_aug, k_noise, k_z = jax.random.split(key, 3)
-    inputs, fut, _ = prepare(batch, cfg, k_aug)
+    [B, 2F], is read), else f_past is encoded here."""
+    # the first key was the retired rotation augmentation's: kept, so the draws stay the same
+    _, k_noise, k_z = jax.random.split(key, 3)
+    inputs, fut, _ = prepare(batch, cfg)
     mask = jnp.asarray(batch.mask)
     f_past = (model.encode({"ae": ae_params}, inputs, cfg)[0] if frozen is None
               else frozen.query[0])
@@ -393,8 +393,8 @@ def joint_step(g_state, d_state, banks, bank_groups, batch: Batch, tracks: Track
     `joint_loss` against the current discriminator, and the discriminator (its own state) on
     eq. 25 against the same generated futures. banks: the exported banks the chain stage
     trains on, bank_groups: per scale [M] the track of every bank row."""
-    k_aug, k_noise, k_z, k_chain = jax.random.split(key, 4)
-    inputs, fut, _ = prepare(batch, cfg, k_aug)
+    _, k_noise, k_z, k_chain = jax.random.split(key, 4)     # the first: as in `gan_step`
+    inputs, fut, _ = prepare(batch, cfg)
     mask = jnp.asarray(batch.mask)
     goal, z = _goal_and_noise(fut, k_noise, k_z, cfg)
     (loss, (y, logs)), g = jax.value_and_grad(joint_loss, has_aux=True)(
