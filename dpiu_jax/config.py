@@ -360,7 +360,6 @@ def upgrade(d: dict) -> dict:
     d = json.loads(json.dumps(d))
     t = d.get("train", {})
     if any(k in t for k in _OLD_STOPPING + _OLD_CHAIN):
-        old = TrainConfig()
         stop = {k: t.pop(k) for k in _OLD_STOPPING if k in t}
         chain = {k: t.pop(k) for k in _OLD_CHAIN if k in t}
         t["stopping"] = {**to_dict(Stopping()), **stop}
@@ -371,7 +370,7 @@ def upgrade(d: dict) -> dict:
                            "select": chain.get("chain_select", run.select),
                            "stopping": t["stopping"]}]
         else:
-            t["chain"] = list(old.chain)
+            t["chain"] = []
     for dotted, value in RETIRED.items():
         *path, name = dotted.split(".")
         node = d

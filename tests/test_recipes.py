@@ -1,6 +1,6 @@
 """Each `configs/<name>.py` is the whole recipe of `checkpoints/<name>`: the config stored in the
-shipped model (read through `config.upgrade`, as every loader reads it) equals the config file,
-field by field. A model whose file and checkpoint differ is named with every differing field.
+shipped model, as it is stored (`scripts/upgrade_metadata.py` wrote it in today's form),
+equals the config file, field by field. A model whose file and checkpoint differ is named with every differing field.
 
 `AWAITING_RETRAINING` names the shipped models made before the config could hold their whole
 recipe (their chain stage ran as a second process with other early stopping, which their
@@ -34,8 +34,7 @@ def flat(d: dict, prefix: str = "") -> dict:
 
 def differing_fields(name: str) -> list[str]:
     """'field: stored -> file' for every field where checkpoints/NAME and configs/NAME.py differ."""
-    stored = config_lib.from_dict(checkpoint.read_model_meta(ROOT / "checkpoints" / name)["config"])
-    a = flat(config_lib.to_dict(stored))
+    a = flat(checkpoint.read_model_meta(ROOT / "checkpoints" / name)["config"])   # as stored
     b = flat(config_lib.to_dict(configs.load(name)))
     return [f"{k}: {a.get(k, '<absent>')!r} -> {b.get(k, '<absent>')!r}"
             for k in sorted(set(a) | set(b)) if a.get(k, "<absent>") != b.get(k, "<absent>")]
@@ -59,7 +58,7 @@ def test_every_shipped_model_has_a_config_file_and_is_checked():
 def test_no_script_that_makes_a_shipped_model_overrides_its_config():
     """The drivers that train or ship models pass no --set and rewrite no metadata: the config
     file is the recipe."""
-    for path in ("scripts/train_all.sh", "Makefile"):
+    for path in ("scripts/train_all.sh", "scripts/reproduce.sh", "Makefile"):
         text = (ROOT / path).read_text()
         assert "--set" not in text and "--in-place" not in text, path
 
