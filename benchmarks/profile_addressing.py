@@ -42,7 +42,7 @@ def main(argv=None):
     eq, em = jax.random.normal(ks[0], (512, d)), jax.random.normal(ks[1], (m, d))
     emu = memory.unit(em)
     before = jax.jit(lambda eq, em, c: cosine(eq[:, None], em[c]))
-    now = jax.jit(lambda eq, emu, c: model.score_rows(memory.unit(eq), emu[c]))
+    now = jax.jit(lambda eq, emu, c: (memory.unit(eq)[:, None] * emu[c]).sum(-1))
     for p in (200, 225, 300):
         cand = jax.random.randint(ks[2], (512, p), 0, m)
         out["inference_ms"][f"P_{p}"] = {

@@ -76,8 +76,11 @@ class ModelConfig:
       social_rounds: message-passing rounds after the initial edge (eq. 5-6).
       addresser_hidden: hidden sizes of the two addresser MLPs (eq. 10).
       addresser: the score of eq. 10 (`nn.addresser.KINDS`): 'cosine' (MemoNet, in [-1, 1]),
-        'scaled' (the cosine times a learned inverse temperature) or 'attention' (a dot
-        product of the query's embedding with an embedding of the item's key and value).
+        'scaled' (the cosine times a learned inverse temperature) or 'attention' (the scaled
+        cosine plus an additive-attention MLP over the query and the item's key and value,
+        which can rank the items before they are decoded).
+      attention_hidden: hidden sizes of that attention MLP after its first layer's width
+        (the first entry); read only by 'attention'.
       candidate_hidden: hidden sizes of the addresser's candidate head, an MLP over the query
         and each decoded coarse intention added to the inclination's logits (() = none).
       noise_dim, gen_hidden, dest_embed, disc_hidden: the cGAN (eq. 22-26).
@@ -100,6 +103,7 @@ class ModelConfig:
     addresser_hidden: tuple[int, ...] = (128, 128)
     addresser: str = "cosine"
     candidate_hidden: tuple[int, ...] = ()
+    attention_hidden: tuple[int, ...] = (64, 64)
     noise_dim: int = 8
     gen_hidden: int = 64
     dest_embed: int = 16
@@ -219,10 +223,13 @@ class ChainRun:
     Attributes:
       epochs: its epochs.
       lr: its Adam learning rate.
-      weights: (w_nll, w_int, w_best[, w_cover]), the weights of its terms: the endpoint
-        likelihood under the inclination, the soft-argmax intention's distance, the best of
-        the K_e intentions' distance and the expected nearest of K_e draws from the
-        inclination (`train.stages.chain_terms`; a missing w_cover is 0).
+      weights: (w_nll, w_int, w_best[, w_cover[, w_rank[, w_distill]]]), the weights of its
+        terms: the endpoint likelihood under the inclination, the soft-argmax intention's
+        distance, the best of the K_e intentions' distance and the expected nearest of K_e
+        draws from the inclination (`train.stages.chain_terms`), then the two that train the
+        ranking before decoding: the endpoint likelihood under the addresser's scores alone
+        and the candidate head's inclination distilled into them (`train.stages.rank_terms`);
+        missing trailing weights are 0.
       select: what the run keeps its best epoch by, on validation: "minfde" (the minFDE_K of
         its K intentions, one evaluation key) or "nll" (the true endpoint's likelihood under
         the inclination, `evaluation.calibration` at the one kernel width that fits uniform

@@ -36,7 +36,8 @@ def modules(cfg: Config) -> Modules:
                             nbr_fraction=m.nbr_fraction)
                for w in m.windows)
     addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden, kind=m.addresser,
-                           value_dim=m.feat_dim, candidate_hidden=m.candidate_hidden)
+                           value_dim=m.feat_dim, candidate_hidden=m.candidate_hidden,
+                           attention_hidden=m.attention_hidden)
                  for _ in m.windows)
     return Modules(ae, addr, Generator(cfg.data.t_pred, 2 * m.feat_dim, m.noise_dim, m.gen_hidden,
                                        m.dest_embed),
@@ -83,33 +84,25 @@ def encode(params: dict, inputs: Inputs, cfg: Config) -> tuple[jax.Array, ...]:
 
 
 def address(addr: Addresser, p, q: jax.Array, bank: memory.Bank, cand: jax.Array, *,
-            contract: bool = False) -> jax.Array:
+            contract: bool = False, attend: bool = True) -> jax.Array:
     """Addresser scores (eq. 10) of queries q [B, D] against bank items cand [B, P] -> [B, P].
 
     The memory side of the score does not depend on the query, so it is computed for whichever
-    is smaller (a static choice from the shapes): the whole bank [M, D] once, then gathered
+    is smaller (a static choice from the shapes): the whole bank [M, S] once, then gathered
     (training and batched evaluation, B x P > M), or only the B x P candidate rows (small
     batches, e.g. batch-1 latency). Both give the same scores up to float round-off; -1
     candidates read row 0. On the whole-bank path the scores are the same floats as with
-    `ReadyBank`s; `contract=True` (the training steps) takes the product as one contraction
-    instead, equal up to round-off, whose gradient is about half as costly."""
-    qs = addr.apply(p, q, method=Addresser.query_side)                          # [B, D]
+    `ReadyBank`s; `contract=True` (the training steps) and `attend` as in
+    `Addresser.pair_score`."""
+    qs = addr.apply(p, q, method=Addresser.query_side)                          # [B, S]
     rows = jnp.maximum(cand, 0)
     if cand.size < bank.keys.shape[0]:
         ms = addr.apply(p, bank.keys[rows], bank.values[rows],
-                        method=Addresser.memory_side)                           # [B, P, D]
-        return score_rows(qs, ms)
-    ms = addr.apply(p, bank.keys, bank.values, method=Addresser.memory_side)    # [M, D]
-    return score_rows(qs, ms[rows], contract)
-
-
-def score_rows(qs: jax.Array, ms: jax.Array, contract: bool = False) -> jax.Array:
-    """The addresser score of query sides qs [B, D] with memory sides ms [B, P, D] -> [B, P]:
-    a product and a sum over D (for the "cosine" kind the same floats as `nn.cosine` of the
-    embeddings), or with `contract` one einsum (equal up to round-off)."""
-    if contract:
-        return jnp.einsum("bd,bpd->bp", qs, ms)
-    return (qs[:, None] * ms).sum(-1)
+                        method=Addresser.memory_side)                           # [B, P, S]
+        contract = False
+    else:
+        ms = addr.apply(p, bank.keys, bank.values, method=Addresser.memory_side)[rows]
+    return addr.apply(p, qs, ms, contract, attend, method=Addresser.pair_score)
 
 
 def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, ...]:
@@ -151,8 +144,9 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
         if isinstance(bank, ReadyBank):
             _, cand = memory.retrieve(q, bank.unit_keys, bank.valid, ic.prefilter[r],
                                       unit_keys=True)                            # [B, P]
-            qs = addr.apply(params["addr"][r], q, method=Addresser.query_side)   # [B, D]
-            s = score_rows(qs, bank.mem_side[jnp.maximum(cand, 0)])
+            qs = addr.apply(params["addr"][r], q, method=Addresser.query_side)   # [B, S]
+            s = addr.apply(params["addr"][r], qs, bank.mem_side[jnp.maximum(cand, 0)],
+                           method=Addresser.pair_score)
         else:
             _, cand = memory.retrieve(q, bank.keys, bank.valid, ic.prefilter[r])  # [B, P]
             s = address(addr, params["addr"][r], q, bank, cand)                   # [B, P]
@@ -229,5 +223,5 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
-           "prepare_banks", "address", "score_rows", "coarse_intentions", "chain_config",
+           "prepare_banks", "address", "coarse_intentions", "chain_config",
            "generate", "kinematic_path", "predict", "candidates", "intention_points", "discriminate", "cosine"]

@@ -1,6 +1,5 @@
 """The trained intent chain: the addresser's score kinds, leave-one-out retrieval and the chain
 stage's loss terms, each against NumPy or a hand-computed case."""
-import math
 
 import jax
 import jax.numpy as jnp
@@ -57,8 +56,12 @@ def test_leave_one_out_retrieval_matches_numpy():
 
 @pytest.mark.parametrize("kind", ["cosine", "scaled", "attention"])
 def test_addresser_kinds_match_numpy(kind):
+    """cosine, scaled cosine, and for "attention" the scaled cosine plus the gate times an MLP
+    over the concatenated [q; key; value] (the split first layer and the precomputed memory
+    half give the same numbers); the pseudo-label stage's score leaves the MLP out."""
+    from dpiu_jax.nn import MLP
     d, v = 6, 3
-    a = Addresser(dim=d, hidden=(8,), kind=kind, value_dim=v)
+    a = Addresser(dim=d, hidden=(8,), kind=kind, value_dim=v, attention_hidden=(5, 4))
     rng = np.random.default_rng(1)
     q = jnp.asarray(rng.normal(size=(2, d)), jnp.float32)
     key = jnp.asarray(rng.normal(size=(2, 4, d)), jnp.float32)
@@ -69,18 +72,26 @@ def test_addresser_kinds_match_numpy(kind):
         p["params"]["log_scale"] = jnp.asarray(0.7)
     else:
         assert "log_scale" not in p["params"]
+    if kind == "attention":
+        np.testing.assert_allclose(np.asarray(a.apply(p, q, key, val)),       # gate 0 at init
+                                   np.asarray(a.apply(p, a.apply(p, q, method=Addresser.query_side),
+                                                      a.apply(p, key, val, method=Addresser.memory_side),
+                                                      attend=False, method=Addresser.pair_score)))
+        p["params"]["attention_gate"] = jnp.asarray(-1.3)
+    else:
+        assert "attention_gate" not in p["params"]
     got = np.asarray(a.apply(p, q, key, val))
     eq = np.asarray(a.apply(p, q, method=Addresser.embed_query), np.float64)
     em = np.asarray(a.apply(p, key, val, method=Addresser.embed_memory), np.float64)
+    cos = (_np_unit(eq)[:, None] * _np_unit(em)).sum(-1)
+    want = cos * (np.exp(0.7) if kind != "cosine" else 1.0)
     if kind == "attention":
-        want = np.exp(0.7) * (eq[:, None] * em).sum(-1) / math.sqrt(d)
-    else:
-        cos = (_np_unit(eq)[:, None] * _np_unit(em)).sum(-1)
-        want = cos * (np.exp(0.7) if kind == "scaled" else 1.0)
-    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
-    if kind == "attention":     # the memory side reads the value: another value, another score
-        em2 = np.asarray(a.apply(p, key, val + 1.0, method=Addresser.embed_memory))
-        assert not np.allclose(em, em2)
+        x = jnp.concatenate([jnp.broadcast_to(q[:, None], (2, 4, d)), key, val], -1)
+        mlp_out = MLP(2 * d + v, (5, 4), 1).apply({"params": p["params"]["attention_w"]}, x)
+        want = want - 1.3 * np.asarray(mlp_out, np.float64)[..., 0]
+        # the value enters the score: another value, another score
+        assert not np.allclose(got, np.asarray(a.apply(p, q, key, val + 1.0)))
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("kind", ["scaled", "attention"])
@@ -92,7 +103,8 @@ def test_ready_banks_and_both_score_paths_agree_for_every_kind(kind):
     addr = model.modules(cfg).addr[0]
     ks = jax.random.split(jax.random.key(1), 4)
     p = addr.init(ks[3], jnp.zeros((1, 2 * f)), jnp.zeros((1, 2, 2 * f)), jnp.zeros((1, 2, f)))
-    p = {"params": dict(p["params"], log_scale=jnp.asarray(1.3))}
+    extra = {"attention_gate": jnp.asarray(0.8)} if kind == "attention" else {}
+    p = {"params": dict(p["params"], log_scale=jnp.asarray(1.3), **extra)}
     bank = memory.Bank(jax.random.normal(ks[0], (m, 2 * f)), jax.random.normal(ks[1], (m, f)),
                        jnp.zeros((m, 2)), jnp.zeros((m, 2)), jnp.arange(m) < 60)
     params = {"addr": (p,) * 3}
@@ -102,7 +114,8 @@ def test_ready_banks_and_both_score_paths_agree_for_every_kind(kind):
     address = jax.jit(lambda p, q, b, c: model.address(addr, p, q, b, c))
     small = address(p, q, bank, cand)
     whole = address(p, jnp.tile(q, (40, 1)), bank, jnp.tile(cand, (40, 1)))[:2]
-    from_ready = model.score_rows(addr.apply(p, q, method=Addresser.query_side), ready.mem_side[cand])
+    from_ready = addr.apply(p, addr.apply(p, q, method=Addresser.query_side), ready.mem_side[cand],
+                            method=Addresser.pair_score)
     np.testing.assert_allclose(np.asarray(small), np.asarray(whole), rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(np.asarray(from_ready), np.asarray(whole), rtol=1e-5, atol=1e-5)
 
@@ -140,6 +153,35 @@ def test_chain_terms_against_numpy_and_a_hand_computed_best_of_k():
         tail = np.concatenate([[1.0], 1.0 - np.cumsum(pd)]).clip(0, 1) ** 4
         np.testing.assert_allclose(cover[b], (d * (tail[:-1] - tail[1:])).sum() / h, rtol=1e-4)
     assert np.all(_terms(logits, points, truth, cfg, best=False)[2] == 0)
+
+
+def test_rank_terms_against_numpy():
+    """rank: the endpoint NLL under softmax(pre-decode logits); distill: KL(p || q) of the
+    inclination with the candidate head against the pre-decode one, with no gradient into p."""
+    cfg = config_lib.replace(tiny_config(), **{"intent.kde_bandwidth": 0.5})
+    h = 0.5
+    pre = np.array([[0.3, -1.0, 2.0, -np.inf, 0.1], [1.0, -np.inf, 0.2, 0.0, 0.5]], np.float32)
+    logits = pre + np.array([[0.5, 1.0, -2.0, 0.0, 0.3], [0.0, 0.0, 1.5, -0.4, 0.1]], np.float32)
+    points = np.random.default_rng(4).normal(size=(2, 5, 2)).astype(np.float32)
+    truth = np.array([[0.5, 0.5], [0.0, -1.0]], np.float32)
+    rank, distill = (np.asarray(t) for t in stages.rank_terms(
+        jnp.asarray(logits), jnp.asarray(pre), jnp.asarray(points), jnp.asarray(truth), cfg))
+    for b in range(2):
+        ok = np.isfinite(pre[b])
+        q = np.exp(pre[b][ok] - pre[b][ok].max())
+        q /= q.sum()
+        p = np.exp(logits[b][ok] - logits[b][ok].max())
+        p /= p.sum()
+        y = points[b][ok]
+        dens = q * np.exp(-0.5 * ((y - truth[b]) ** 2).sum(-1) / h ** 2) / (2 * np.pi * h ** 2)
+        np.testing.assert_allclose(rank[b], -np.log(dens.sum()), rtol=1e-5)
+        np.testing.assert_allclose(distill[b], (p * np.log(p / q)).sum(), rtol=1e-4, atol=1e-6)
+    g = jax.grad(lambda lg: stages.rank_terms(lg, jnp.asarray(pre), jnp.asarray(points),
+                                              jnp.asarray(truth), cfg)[1].sum())(jnp.asarray(logits))
+    assert np.all(np.asarray(g) == 0)
+    same = stages.rank_terms(jnp.asarray(pre), jnp.asarray(pre), jnp.asarray(points),
+                             jnp.asarray(truth), cfg)[1]
+    np.testing.assert_allclose(np.asarray(same), 0.0, atol=1e-6)
 
 
 def test_chain_nll_gradient_raises_the_candidate_nearest_the_truth():

@@ -143,7 +143,7 @@ def addr_loss(addr_params, banks, frozen: Frozen, fut, mask, cfg: Config, warm: 
             em = (em * bank.valid).sum() / jnp.maximum(bank.valid.sum(), 1)
             total = total + masked_mean(eq, mask) + em
         else:
-            s = model.address(a, p, q, bank, cand, contract=True)           # [B, P]
+            s = model.address(a, p, q, bank, cand, contract=True, attend=False)  # [B, P]
             d = jnp.linalg.norm(bank.dests[cand] - fut[:, None, -1], axis=-1)
             label = jnp.maximum(0.0, (thr - d) / thr)
             m = (d <= thr) & (cand >= 0) & bank.valid[cand] & mask[:, None]
@@ -220,24 +220,47 @@ def chain_nearest(data: ChainData, batch: Batch, cfg: Config) -> jax.Array:
 def chain_logits(addr_params, banks, data: ChainData, cfg: Config):
     """The inclination's logits over every candidate of the used scales, concatenated, as eq.
     12-13 form them at inference (the addresser's scores plus its candidate head's, x omega^r
-    / temperature):
-    -> logits [B, N] (-inf for a missing candidate), points [B, N, 2]."""
+    / temperature), and the same without the candidate head: what ranks the candidates before
+    they are decoded (`model.coarse_intentions` decodes only the top of that ranking).
+    -> logits [B, N] (-inf for a missing candidate), points [B, N, 2], pre-decode logits [B, N]."""
     mods, ic = model.modules(cfg), cfg.intent
     n_scales = len(banks) if ic.use_multiscale else 1
-    logits, points = [], []
+    logits, points, pre = [], [], []
     for r in range(n_scales):
         bank, c = banks[r], data.cand[r]
         q = data.query[r]
         s = model.address(mods.addr[r], addr_params[r], q, bank, c, contract=True)   # [B, P]
+        s0 = s
         if cfg.model.candidate_hidden:
             s = s + mods.addr[r].apply(addr_params[r], q, data.points[r],
                                        method=Addresser.candidate_score)
-        s = s * ic.omega[r]
-        s = s / ic.temperature
         ok = (c >= 0) & bank.valid[jnp.maximum(c, 0)]
-        logits.append(jnp.where(ok, s, -jnp.inf))
+        logits.append(jnp.where(ok, s * ic.omega[r] / ic.temperature, -jnp.inf))
+        pre.append(jnp.where(ok, s0 * ic.omega[r] / ic.temperature, -jnp.inf))
         points.append(data.points[r])
-    return jnp.concatenate(logits, 1), jnp.concatenate(points, 1)
+    return jnp.concatenate(logits, 1), jnp.concatenate(points, 1), jnp.concatenate(pre, 1)
+
+
+def rank_terms(logits, pre, points, truth, cfg: Config):
+    """The two per-agent terms that train eq. 10's ranking before decoding (inference decodes
+    only the items it ranks highest), both listwise over every candidate:
+
+    - rank: -log sum_i q_i N(truth; y_i, h^2 I), q = softmax(pre-decode logits): the endpoint
+      likelihood of the chain's `nll` under the ranking alone, so the items whose decoded
+      intentions lie near the truth rise to the top.
+    - distill: KL(p || q), p = softmax(logits) with the candidate head (held fixed): the
+      candidate head's judgement of the decoded items, moved before decoding.
+
+    logits, pre [B, N] (-inf = missing), points [B, N, 2], truth [B, 2] -> two [B]."""
+    h = float(cfg.intent.kde_bandwidth)
+    valid = jnp.isfinite(pre)
+    q = masked_softmax(jnp.where(valid, pre, 0.0), valid)
+    rank = metrics.endpoint_nll(points, q, truth, h)
+    p = jax.lax.stop_gradient(masked_softmax(jnp.where(valid, logits, 0.0), valid))
+    log_q = jax.nn.log_softmax(jnp.where(valid, pre, -1e30), axis=-1)
+    log_p = jnp.log(jnp.where(p > 0, p, 1.0))
+    distill = jnp.sum(jnp.where(p > 0, p * (log_p - log_q), 0.0), -1)
+    return rank, distill
 
 
 def chain_terms(logits, points, truth, key, cfg: Config, best_of_k: bool = True,
@@ -282,12 +305,16 @@ def joint_chain_weights(cfg: Config) -> tuple[float, ...]:
 
 def chain_loss(addr_params, banks, data: ChainData, truth, mask, key, cfg: Config,
                weights: tuple[float, ...] = (1.0, 0.0, 0.0)):
-    """w_nll nll + w_int int + w_best best + w_cover cover (`chain_terms`, `weights` as in
-    `ChainRun.weights`, missing trailing weights 0), averaged over the real rows; aux: the
-    four terms' averages."""
-    w = tuple(weights) + (0.0,) * (4 - len(weights))
-    logits, points = chain_logits(addr_params, banks, data, cfg)
+    """w_nll nll + w_int int + w_best best + w_cover cover (`chain_terms`) + w_rank rank +
+    w_distill distill (`rank_terms`), `weights` as in `ChainRun.weights` (missing trailing
+    weights 0), averaged over the real rows; aux: the six terms' averages."""
+    w = tuple(weights) + (0.0,) * (6 - len(weights))
+    logits, points, pre = chain_logits(addr_params, banks, data, cfg)
     terms = chain_terms(logits, points, truth, key, cfg, best_of_k=w[2] != 0, cover=w[3] != 0)
+    if w[4] or w[5]:
+        terms = terms + rank_terms(logits, pre, points, truth, cfg)
+    else:
+        terms = terms + (jnp.zeros_like(terms[0]),) * 2
     total = sum(wi * t for wi, t in zip(w, terms))
     return masked_mean(total, mask), tuple(masked_mean(t, mask) for t in terms)
 
@@ -415,6 +442,6 @@ def predict_eval(params, banks, batch: Batch, key, cfg: Config, k: int):
 
 
 __all__ = ["STAGES", "Frozen", "ChainData", "make_state", "ae_step", "ae_eval", "bank_features",
-           "frozen_features", "addr_step", "chain_features", "chain_logits", "chain_terms",
+           "frozen_features", "addr_step", "chain_features", "chain_logits", "chain_terms", "rank_terms",
            "chain_loss", "chain_step", "Tracks", "joint_loss", "joint_step", "d_loss", "g_loss",
            "intention_eval", "gan_step", "predict_eval"]
