@@ -84,6 +84,9 @@ class ModelConfig:
       candidate_hidden: hidden sizes of the addresser's candidate head, an MLP over the query
         and each decoded coarse intention added to the inclination's logits (() = none).
       noise_dim, gen_hidden, dest_embed, disc_hidden: the cGAN (eq. 22-26).
+      generator_path: the path the generator's offsets are added to (`nn.gan.Generator`):
+        'straight' (the line to the intention) or 'kinematic' (the constant-acceleration path
+        from the last observed velocity to it: the generator learns the residual).
       kinematic_weight: w in [0, 1]; each predicted trajectory is (1 - w) x the generator's
         plus w x the constant-acceleration path from the last observed velocity to its
         intention (`model.kinematic_path`); 0 = the generator alone (the paper). The
@@ -108,6 +111,7 @@ class ModelConfig:
     gen_hidden: int = 64
     dest_embed: int = 16
     disc_hidden: int = 64
+    generator_path: str = "straight"
     kinematic_weight: float = 0.0
     nbr_fraction: float = 0.0
 

@@ -18,6 +18,7 @@ from dpiu_jax.memory import ReadyBank
 from dpiu_jax.batch import Batch, Prediction
 from dpiu_jax.config import Config, IntentConfig
 from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
+from dpiu_jax.nn.gan import kinematic_base
 from dpiu_jax.transforms import Inputs, normalize, to_world
 
 
@@ -40,7 +41,7 @@ def modules(cfg: Config) -> Modules:
                            attention_hidden=m.attention_hidden)
                  for _ in m.windows)
     return Modules(ae, addr, Generator(cfg.data.t_pred, 2 * m.feat_dim, m.noise_dim, m.gen_hidden,
-                                       m.dest_embed),
+                                       m.dest_embed, m.generator_path),
                    Discriminator(m.disc_hidden))
 
 
@@ -71,7 +72,7 @@ def init_params(key: jax.Array, cfg: Config) -> dict:
         addr.append(a.init(keys[2 * i + 1], jnp.zeros((b, 2 * f)), jnp.zeros((b, 3, 2 * f)),
                            jnp.zeros((b, 3, f)), jnp.zeros((b, 3, 2))))
     gen = mods.gen.init(keys[-2], jnp.zeros((b, 2 * f)), jnp.zeros((b, 2)),
-                        jnp.zeros((b, cfg.model.noise_dim)))
+                        jnp.zeros((b, cfg.model.noise_dim)), jnp.zeros((b, 2)))
     disc = mods.disc.init(keys[-1], jnp.zeros((b, t + tp, 2)))
     return {"ae": tuple(ae), "addr": tuple(addr), "gen": gen, "disc": disc}
 
@@ -165,23 +166,30 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
 
 
 def generate(params: dict, f_past: jax.Array, intentions: jax.Array, key: jax.Array,
-             cfg: Config) -> jax.Array:
+             cfg: Config, past: jax.Array | None = None) -> jax.Array:
     """Complete K intentions into trajectories (eq. 22-24): f_past [B, 2F], intentions
-    [B, K, 2] -> [B, K, T_pred, 2] in the normalised frame (last point = intention)."""
+    [B, K, 2] -> [B, K, T_pred, 2] in the normalised frame (last point = intention). past
+    [B, T_obs, 2] (normalised): the observed steps, whose last velocity the "kinematic"
+    generator path reads (`ModelConfig.generator_path`)."""
     b, k = intentions.shape[:2]
     z = jax.random.normal(key, (b, k, cfg.model.noise_dim))
     fp = jnp.broadcast_to(f_past[:, None], (b, k, f_past.shape[-1]))
-    return modules(cfg).gen.apply(params["gen"], fp, intentions, z)
+    v = None if past is None else last_velocity(past)[:, None]
+    return modules(cfg).gen.apply(params["gen"], fp, intentions, z, v)
+
+
+def last_velocity(past: jax.Array) -> jax.Array:
+    """The last observed step: past [B, T_obs, 2] -> [B, 2]."""
+    return past[:, -1] - past[:, -2]
 
 
 def kinematic_path(past: jax.Array, intentions: jax.Array, t_pred: int) -> jax.Array:
     """The constant-acceleration path that leaves the last observed point with the velocity
     of the last observed step v and reaches each intention y at the last step:
-    x(t) = v t + (y - v T) (t / T)^2, t = 1..T. past [B, T_obs, 2] (relative to the last
-    observed point), intentions [B, K, 2] -> [B, K, T_pred, 2], the same frame."""
-    v = (past[:, -1] - past[:, -2])[:, None, None]                       # [B, 1, 1, 2]
-    t = jnp.arange(1, t_pred + 1, dtype=past.dtype)[:, None]              # [T, 1]
-    return v * t + (intentions[:, :, None] - v * t_pred) * (t / t_pred) ** 2
+    x(t) = v t + (y - v T) (t / T)^2, t = 1..T (`nn.gan.kinematic_base`). past [B, T_obs, 2]
+    (relative to the last observed point), intentions [B, K, 2] -> [B, K, T_pred, 2], the
+    same frame."""
+    return kinematic_base(last_velocity(past)[:, None], intentions, t_pred)
 
 
 def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Config,
@@ -191,7 +199,7 @@ def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Confi
     coarse, scores, feats = coarse_intentions(params, banks, inputs, cfg)
     k_int, k_gen = jax.random.split(key)
     ints, probs = intent.predict_intentions(coarse, scores, k_int, chain_config(cfg), k)
-    traj = generate(params, feats[0], ints, k_gen, cfg)
+    traj = generate(params, feats[0], ints, k_gen, cfg, inputs.past)
     w = cfg.model.kinematic_weight
     if w:   # ModelConfig.kinematic_weight
         traj = (1 - w) * traj + w * kinematic_path(inputs.past, ints, cfg.data.t_pred)
@@ -224,4 +232,4 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
            "prepare_banks", "address", "coarse_intentions", "chain_config",
-           "generate", "kinematic_path", "predict", "candidates", "intention_points", "discriminate", "cosine"]
+           "generate", "last_velocity", "kinematic_path", "predict", "candidates", "intention_points", "discriminate", "cosine"]

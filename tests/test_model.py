@@ -88,6 +88,37 @@ def test_kinematic_path_by_hand_and_against_a_solved_quadratic():
             np.testing.assert_allclose(got[b, k], t * coef[0] + t ** 2 * coef[1], rtol=1e-5, atol=1e-5)
 
 
+def test_kinematic_generator_path_adds_the_same_offsets_to_the_kinematic_path():
+    """`model.generator_path="kinematic"`: with the same parameters, the generator's trajectory
+    minus the straight-path generator's is the constant-acceleration path minus the straight
+    line (solved in numpy as above), and the last point is the intention; `model.predict`
+    moves no intention or probability."""
+    from dpiu_jax.nn import Generator
+    rng = np.random.default_rng(7)
+    f, y, z = (jnp.asarray(rng.normal(size=s), jnp.float32) for s in ((3, 4, 10), (3, 4, 2), (3, 4, 5)))
+    v = jnp.asarray(rng.normal(size=(3, 1, 2)), jnp.float32)
+    straight, kin = Generator(12, 10, 5), Generator(12, 10, 5, path="kinematic")
+    p = straight.init(jax.random.key(0), f, y, z)
+    a, b = np.asarray(straight.apply(p, f, y, z)), np.asarray(kin.apply(p, f, y, z, v))
+    t = np.arange(1, 13)[:, None]
+    vv, yy = np.broadcast_to(np.asarray(v), (3, 4, 2)), np.asarray(y)
+    c2 = (yy - 12 * vv) / 144.0                     # x(t) = v t + c2 t^2 with x(12) = y
+    want = vv[..., None, :] * t + c2[..., None, :] * t ** 2 - (t / 12) * yy[..., None, :]
+    np.testing.assert_allclose(b - a, want, rtol=1e-4, atol=1e-4)
+    np.testing.assert_array_equal(b[..., -1, :], yy)
+    with pytest.raises(ValueError, match="velocity"):
+        kin.apply(p, f, y, z)
+    base = config_lib.replace(tiny_config(), **{"model.generator_path": "kinematic"})
+    params = model.init_params(jax.random.key(0), base)
+    banks = _random_banks(base, jax.random.key(1))
+    batch = random_batch(np.random.default_rng(0), n=base.data.max_neighbors)
+    one = model.predict(params, banks, batch, jax.random.key(5), base, 3)
+    two = model.predict(params, banks, batch, jax.random.key(5),
+                        config_lib.replace(base, **{"model.generator_path": "straight"}), 3)
+    np.testing.assert_array_equal(one.intentions, two.intentions)
+    assert not np.allclose(one.traj, two.traj)
+
+
 def test_kinematic_weight_mixes_the_generator_with_the_world_kinematic_path():
     """model.kinematic_weight w: w = 0 gives the generator's floats, w = 1 the constant-
     acceleration path computed in world coordinates from the observed velocity (rotation and
