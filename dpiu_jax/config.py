@@ -48,6 +48,8 @@ class DataConfig:
       tracks_units: what the track files' x, y are in: 'm' or 'px'.
       tracks_px_per_m: pixels per meter, for px files and a meter model (or the reverse);
         0: none given.
+      apolloscape_val: ApolloScape's validation split (`data.apolloscape`): "recording"
+        (recording 9061 whole) or "time_blocks" (the last frames of every training file).
     """
     dataset: str = "synthetic"
     t_obs: int = 8
@@ -62,6 +64,7 @@ class DataConfig:
     tracks_fps: float = 0.0
     tracks_units: str = "m"
     tracks_px_per_m: float = 0.0
+    apolloscape_val: str = "recording"
 
 
 @dataclasses.dataclass(frozen=True)
