@@ -65,7 +65,8 @@ def scores(traj: np.ndarray, fut: np.ndarray, k: int) -> dict:
     t, g = jnp.asarray(traj), jnp.asarray(fut)
     return {f"minADE_{k}": float(metrics.min_ade(t, g).mean()),
             f"minFDE_{k}": float(metrics.min_fde(t, g).mean()),
-            f"ADE_at_minFDE_{k}": float(metrics.ade_at_min_fde(t, g).mean())}
+            f"ADE_at_minFDE_{k}": float(metrics.ade_at_min_fde(t, g).mean()),
+            f"accel_err_at_minFDE_{k}": float(metrics.accel_error_at_min_fde(t, g).mean())}
 
 
 def evaluate_model(cfg, params, banks, samples, ks, eval_seed=None):

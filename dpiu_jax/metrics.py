@@ -51,6 +51,17 @@ def ade_at_min_fde(pred: jax.Array, gt: jax.Array) -> jax.Array:
 
 
 @jax.jit
+def accel_error_at_min_fde(pred: jax.Array, gt: jax.Array) -> jax.Array:
+    """Smoothness against the truth: the mean over steps of |a_pred - a_true|, a = the second
+    difference of the future positions, for the prediction with the smallest FDE (ties ->
+    lowest k), in units per step^2. [B, K, T, 2], [B, T, 2] (T >= 3) -> [B]."""
+    best = jnp.argmin(displacement(pred, gt)[..., -1], axis=-1)             # [B]
+    p = jnp.take_along_axis(pred, best[:, None, None, None], axis=1)[:, 0]  # [B, T, 2]
+    acc = lambda x: x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]
+    return jnp.mean(jnp.linalg.norm(acc(p) - acc(gt), axis=-1), axis=-1)
+
+
+@jax.jit
 def miss_rate(pred: jax.Array, gt: jax.Array, threshold: float | jax.Array) -> jax.Array:
     """1.0 where min FDE > threshold, else 0.0. -> [B] float32."""
     return (min_fde(pred, gt) > threshold).astype(jnp.float32)

@@ -16,7 +16,8 @@ from dpiu_jax.cli import evaluate_main
 from dpiu_jax.data import load_split
 
 KS = (6,)     # one K: each K compiles the predict program (~30 s on 2 cores)
-METRICS = [f"{m}_{k}" for k in KS for m in ("minADE", "minFDE", "ADE_at_minFDE", "oracle_intentions")]
+METRICS = [f"{m}_{k}" for k in KS for m in ("minADE", "minFDE", "ADE_at_minFDE", "accel_err_at_minFDE",
+                                     "oracle_intentions")]
 # the record of a single-key run without calibration, as older readers of results/*.json know it
 SINGLE_KEY_FIELDS = {"dataset", "split", "n", "units", "ks", "model", "checkpoint", "overrides",
                      "eval_seed", "trained_seconds", "seconds", *METRICS}

@@ -33,6 +33,23 @@ def test_vs_numpy():
     np.testing.assert_array_equal(np.asarray(miss_rate(pred, gt, thr)), (mf > thr).astype(np.float32))
 
 
+def test_accel_error_by_hand_and_against_numpy():
+    """A constant-velocity prediction of a constant-acceleration truth: |a| = 2 |c| at every
+    step; and the numpy second differences of the min-FDE prediction for random data."""
+    t = np.arange(1, 13, dtype=np.float32)[:, None]
+    gt = (np.asarray([1.0, 0.5]) * t + np.asarray([0.3, -0.4]) * t ** 2)[None].astype(np.float32)
+    line = (np.asarray([1.0, 0.5]) * t)[None, None].astype(np.float32)
+    got = np.asarray(metrics.accel_error_at_min_fde(jnp.asarray(line), jnp.asarray(gt)))
+    np.testing.assert_allclose(got, [2 * 0.5], rtol=1e-5)
+    pred, gt = data(1)
+    best = np.sqrt(((pred[..., -1, :] - gt[:, None, -1]) ** 2).sum(-1)).argmin(1)
+    p = pred[np.arange(len(pred)), best]
+    acc = lambda x: np.diff(x, 2, axis=1)
+    want = np.sqrt(((acc(p) - acc(gt)) ** 2).sum(-1)).mean(-1)
+    np.testing.assert_allclose(np.asarray(metrics.accel_error_at_min_fde(pred, gt)), want,
+                               rtol=1e-4, atol=1e-5)
+
+
 def test_protocols_differ():
     gt = np.zeros((1, 2, 2), np.float32)
     # prediction 0: great ADE, bad FDE; prediction 1: perfect endpoint, bad start
