@@ -7,7 +7,7 @@
 # (weight 0) and the pure kinematic path (weight 1). Records carry ADE, ADE at min FDE and
 # the acceleration error at min FDE.
 # Raw output: results/generator/<D>_<variant>_val.{json,txt}, <D>_kinematic_train.log; runs in
-# runs/generator/ (resumable).
+# runs/generator/ (resumable). The recipe is configs/<D>.py (--config), not the stored one.
 #   bash experiments/generator_path.sh [DATA_ROOT] DATASET...
 set -euo pipefail
 ROOT=${1:-${DPIU_DATA:-../shared/data}}
@@ -28,7 +28,7 @@ for d in "$@"; do
   val "${d}_kinematic-path_val" "checkpoints/$d" --set model.kinematic_weight=1.0
   wd=runs/generator/${d}_kinematic
   [ -d "$wd/model" ] || "$PY" train.py --dataset "$d" --data-root "$ROOT" --workdir "$wd" \
-      --init-from "$d" --no-progress --set "train.init_stage='gan'" --set "train.chain=()" \
+      --config "$d" --init-from "$d" --no-progress --set "train.init_stage='gan'" --set "train.chain=()" \
       --set "model.generator_path='kinematic'" --set "model.kinematic_weight=0.0" \
       2>&1 | grep --line-buffered -v '^WARNING:absl' | tee "$OUT/${d}_kinematic_train.log"
   val "${d}_residual-w0_val" "$wd"
