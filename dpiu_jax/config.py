@@ -155,6 +155,9 @@ class IntentConfig:
       num_retrieved: L^r, coarse intentions per scale (SDD 120/180/240).
       prefilter: raw-cosine candidates per scale before the addresser re-ranks (A4).
       keep_frac: coarse-intention dropout, keep the top floor(keep_frac * L^r) by score (A6).
+      decode_frac: > 0: of the items A6 keeps, decode only floor(decode_frac * L^r) per scale,
+        those whose stored destinations cover the addresser-weighted kept items best
+        (`model.coarse_intentions`, `selection.greedy_cover`); 0: decode every kept item.
       omega: per-scale weights ω^r (0.8, 0.7, 0.6), applied to the scores in the merge of eq. 12
         (A7: coarse intentions of identical coordinates become one, their scores summed) and
         to the cluster masses of the prior (eq. 18).
@@ -181,6 +184,7 @@ class IntentConfig:
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
     keep_frac: float = 0.8
+    decode_frac: float = 0.0
     omega: tuple[float, ...] = (0.8, 0.7, 0.6)
     beta: float = 1.0
     num_intentions: int = 20

@@ -19,6 +19,8 @@ from dpiu_jax.batch import Batch, Prediction
 from dpiu_jax.config import Config, IntentConfig
 from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
 from dpiu_jax.nn.gan import kinematic_base
+from dpiu_jax.kde import masked_softmax
+from dpiu_jax.selection import greedy_cover
 from dpiu_jax.transforms import Inputs, normalize, to_world
 
 
@@ -114,7 +116,7 @@ def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, .
     mods = modules(cfg)
     return tuple(ReadyBank(memory.unit(b.keys),
                            a.apply(p, b.keys, b.values, method=Addresser.memory_side),
-                           b.values, b.valid)
+                           b.values, b.valid, b.dests)
                  for a, p, b in zip(mods.addr, params["addr"], banks))
 
 
@@ -155,6 +157,11 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
         n = intent.num_kept(ic.num_retrieved[r], ic)         # A6: the top n of the top L
         s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
         s_top, idx = s_top[:, :n], jnp.take_along_axis(cand, j[:, :n], 1)         # [B, n]
+        m = intent.num_decoded(ic.num_retrieved[r], ic)
+        if m < n:                        # decode the m that cover the kept items best
+            sel = cover_rows(s_top * ic.omega[r] / ic.temperature, bank.dests[idx], m,
+                             ic.use_inclination)
+            s_top, idx = (jnp.take_along_axis(x, sel, 1) for x in (s_top, idx))  # [B, m]
         past = scale_inputs(inputs, net.window).past
         dest = net.apply(params["ae"][r], q, bank.values, idx, past,
                          method=IntentionNet.decode_dest)                       # eq. 11
@@ -163,6 +170,17 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
         coarse.append(dest)
         scores.append(s_top)
     return tuple(coarse), tuple(scores), feats
+
+
+def cover_rows(logits: jax.Array, points: jax.Array, m: int, weighted: bool = True) -> jax.Array:
+    """The m items whose points best cover the others, chosen before decoding: greedy weighted
+    k-median (`selection.greedy_cover`) over the items' stored destinations, each item weighted
+    by softmax(logits) over the finite ones (uniformly without `weighted`, the uniform
+    inclination's ablation). logits [B, n] (-inf = missing), points [B, n, 2], m static ->
+    [B, m] int32 indices into n, in the order chosen."""
+    ok = jnp.isfinite(logits)
+    w = masked_softmax(jnp.where(ok, logits, 0.0), ok) if weighted else ok / jnp.sum(ok, -1, keepdims=True)
+    return jax.vmap(lambda y, ww, v: greedy_cover(y, ww, y, v, m))(points.astype(w.dtype), w, ok)
 
 
 def generate(params: dict, f_past: jax.Array, intentions: jax.Array, key: jax.Array,
@@ -231,5 +249,5 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
-           "prepare_banks", "address", "coarse_intentions", "chain_config",
+           "prepare_banks", "address", "cover_rows", "coarse_intentions", "chain_config",
            "generate", "last_velocity", "kinematic_path", "predict", "candidates", "intention_points", "discriminate", "cosine"]

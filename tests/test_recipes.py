@@ -19,7 +19,7 @@ from dpiu_jax import config as config_lib
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("eth", "hotel", "univ", "zara1", "zara2", "sdd", "apolloscape")
-AWAITING_RETRAINING = {"eth", "hotel", "zara2", "sdd", "apolloscape"}
+AWAITING_RETRAINING = {"eth", "hotel", "sdd", "apolloscape"}
 
 
 def flat(d: dict, prefix: str = "") -> dict:
