@@ -633,14 +633,20 @@ def reproduce_table():
         if not runs:
             continue
         ship = [rd(P / f"shipped_{d}_{s}.json") for s in ("val", "test")]
-        rows.append(f"| {d} | shipped | " + " | ".join(headline_cell(r) if r else "-" for r in ship)
+        now = rd(Path("results/models") / f"{d}.json") or {}
+        # a reproduction that replaced the shipped model: its test record is today's
+        is_now = lambda r: r is not None and r.get("minFDE_20_per_key") == now.get("minFDE_20_per_key")  # noqa: E731
+        replaced = any(is_now(rd(P / f"{run}_test.json")) for run in runs)
+        rows.append(f"| {d} | {'previously shipped' if replaced else 'shipped'} | "
+                    + " | ".join(headline_cell(r) if r else "-" for r in ship)
                     + f" | {sum((ship[1] or {}).get('trained_seconds', {}).values()) / 60:.0f} |")
         for run in runs:
             got = [rd(P / f"{run}_{s}.json") for s in ("val", "test")]
             log = P / f"{run}_train.log"
             wall = re.findall(r"\[wall\] \S+ trained in (\d+) s", log.read_text()) if log.exists() else []
-            mins = f"{int(wall[-1]) / 60:.0f}" if wall else "-"
-            rows.append(f"| | `{run}` (from scratch) | " + " | ".join(headline_cell(r) if r else "-" for r in got)
+            mins = f"{sum(int(w) for w in wall) / 60:.0f}" if wall else "-"
+            tag = "from scratch, shipped now" if is_now(got[1]) else "from scratch"
+            rows.append(f"| | `{run}` ({tag}) | " + " | ".join(headline_cell(r) if r else "-" for r in got)
                         + f" | {mins} |")
     return "\n".join(rows) if len(rows) > 2 else "(not generated yet: bash scripts/reproduce.sh DATA sdd ...)"
 
