@@ -48,8 +48,6 @@ class DataConfig:
       tracks_units: what the track files' x, y are in: 'm' or 'px'.
       tracks_px_per_m: pixels per meter, for px files and a meter model (or the reverse);
         0: none given.
-      apolloscape_val: ApolloScape's validation split (`data.apolloscape`): "recording"
-        (recording 9061 whole) or "time_blocks" (the last frames of every training file).
     """
     dataset: str = "synthetic"
     t_obs: int = 8
@@ -64,7 +62,6 @@ class DataConfig:
     tracks_fps: float = 0.0
     tracks_units: str = "m"
     tracks_px_per_m: float = 0.0
-    apolloscape_val: str = "recording"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,14 +79,9 @@ class ModelConfig:
         'scaled' (the cosine times a learned inverse temperature) or 'attention' (the scaled
         cosine plus an additive-attention MLP over the query and the item's key and value,
         which can rank the items before they are decoded).
-      attention_hidden: hidden sizes of that attention MLP after its first layer's width
-        (the first entry); read only by 'attention'.
       candidate_hidden: hidden sizes of the addresser's candidate head, an MLP over the query
         and each decoded coarse intention added to the inclination's logits (() = none).
       noise_dim, gen_hidden, dest_embed, disc_hidden: the cGAN (eq. 22-26).
-      generator_path: the path the generator's offsets are added to (`nn.gan.Generator`):
-        'straight' (the line to the intention) or 'kinematic' (the constant-acceleration path
-        from the last observed velocity to it: the generator learns the residual).
       kinematic_weight: w in [0, 1]; each predicted trajectory is (1 - w) x the generator's
         plus w x the constant-acceleration path from the last observed velocity to its
         intention (`model.kinematic_path`); 0 = the generator alone (the paper). The
@@ -109,12 +101,10 @@ class ModelConfig:
     addresser_hidden: tuple[int, ...] = (128, 128)
     addresser: str = "cosine"
     candidate_hidden: tuple[int, ...] = ()
-    attention_hidden: tuple[int, ...] = (64, 64)
     noise_dim: int = 8
     gen_hidden: int = 64
     dest_embed: int = 16
     disc_hidden: int = 64
-    generator_path: str = "straight"
     kinematic_weight: float = 0.0
     nbr_fraction: float = 0.0
 
@@ -155,9 +145,6 @@ class IntentConfig:
       num_retrieved: L^r, coarse intentions per scale (SDD 120/180/240).
       prefilter: raw-cosine candidates per scale before the addresser re-ranks (A4).
       keep_frac: coarse-intention dropout, keep the top floor(keep_frac * L^r) by score (A6).
-      decode_frac: > 0: of the items A6 keeps, decode only floor(decode_frac * L^r) per scale,
-        those whose stored destinations cover the addresser-weighted kept items best
-        (`model.coarse_intentions`, `selection.greedy_cover`); 0: decode every kept item.
       omega: per-scale weights ω^r (0.8, 0.7, 0.6), applied to the scores in the merge of eq. 12
         (A7: coarse intentions of identical coordinates become one, their scores summed) and
         to the cluster masses of the prior (eq. 18).
@@ -184,7 +171,6 @@ class IntentConfig:
     num_retrieved: tuple[int, ...] = (120, 180, 240)
     prefilter: tuple[int, ...] = (200, 225, 300)
     keep_frac: float = 0.8
-    decode_frac: float = 0.0
     omega: tuple[float, ...] = (0.8, 0.7, 0.6)
     beta: float = 1.0
     num_intentions: int = 20
@@ -362,6 +348,11 @@ RETIRED: dict[str, Any] = {
     "intent.dropout_threshold": 0.0,
     "intent.selection_power": 1.0,
     "intent.soft_argmax_first_k": 0,
+    # tried on validation and not adopted (CHANGELOG.md); a run made with them reads back
+    "model.attention_hidden": (64, 64),
+    "model.generator_path": "straight",
+    "intent.decode_frac": 0.0,
+    "data.apolloscape_val": "recording",
 }
 # Older train.* fields that `upgrade` maps into today's `Stopping` and `ChainRun` blocks.
 _OLD_STOPPING = ("eval_every", "patience", "val_max")

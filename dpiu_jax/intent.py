@@ -28,7 +28,7 @@ from dpiu_jax.selection import greedy_cover, select_centers
 __all__ = [
     "kmeans", "gaussian_kde", "soft_argmax", "filter_redundant", "retrieve",
     "predict_intentions", "kmeans_init", "log_gaussian_kde", "masked_softmax",
-    "merge_coarse", "num_kept", "num_decoded", "inclination",
+    "merge_coarse", "num_kept", "inclination",
 ]
 
 
@@ -43,15 +43,6 @@ def num_kept(num_retrieved: int, cfg: IntentConfig) -> int:
     if not cfg.use_dropout:
         return num_retrieved
     return max(1, min(num_retrieved, int(math.floor(cfg.keep_frac * num_retrieved + 1e-9))))
-
-
-def num_decoded(num_retrieved: int, cfg: IntentConfig) -> int:
-    """Coarse intentions decoded per scale: `num_kept`, or with `cfg.decode_frac` > 0 the
-    floor(decode_frac * L_r) of them (at least 1) that `model.coarse_intentions` chooses."""
-    n = num_kept(num_retrieved, cfg)
-    if cfg.decode_frac <= 0:
-        return n
-    return max(1, min(n, int(math.floor(cfg.decode_frac * num_retrieved + 1e-9))))
 
 
 def _dropout(y: jax.Array, s: jax.Array, cfg: IntentConfig):

@@ -35,13 +35,11 @@ class ReadyBank(NamedTuple):
     """One scale's bank with its query-independent work done once (`model.prepare_banks`), for
     inference: unit_keys [M, 2F] (the keys divided by their norms, for the raw cosine),
     mem_side [M, D] (`Addresser.memory_side` of every item: the query-independent factor of
-    the eq. 10 score), values [M, F], valid [M], dests [M, 2] (the stored destinations, which
-    `IntentConfig.decode_frac` chooses the decoded items by)."""
+    the eq. 10 score), values [M, F], valid [M]."""
     unit_keys: jax.Array
     mem_side: jax.Array
     values: jax.Array
     valid: jax.Array
-    dests: jax.Array
 
 
 # ----------------------------------------------------------------------------- eq. 9

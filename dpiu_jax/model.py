@@ -19,8 +19,6 @@ from dpiu_jax.batch import Batch, Prediction
 from dpiu_jax.config import Config, IntentConfig
 from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
 from dpiu_jax.nn.gan import kinematic_base
-from dpiu_jax.kde import masked_softmax
-from dpiu_jax.selection import greedy_cover
 from dpiu_jax.transforms import Inputs, normalize, to_world
 
 
@@ -39,11 +37,10 @@ def modules(cfg: Config) -> Modules:
                             nbr_fraction=m.nbr_fraction)
                for w in m.windows)
     addr = tuple(Addresser(dim=2 * m.feat_dim, hidden=m.addresser_hidden, kind=m.addresser,
-                           value_dim=m.feat_dim, candidate_hidden=m.candidate_hidden,
-                           attention_hidden=m.attention_hidden)
+                           value_dim=m.feat_dim, candidate_hidden=m.candidate_hidden)
                  for _ in m.windows)
     return Modules(ae, addr, Generator(cfg.data.t_pred, 2 * m.feat_dim, m.noise_dim, m.gen_hidden,
-                                       m.dest_embed, m.generator_path),
+                                       m.dest_embed),
                    Discriminator(m.disc_hidden))
 
 
@@ -74,7 +71,7 @@ def init_params(key: jax.Array, cfg: Config) -> dict:
         addr.append(a.init(keys[2 * i + 1], jnp.zeros((b, 2 * f)), jnp.zeros((b, 3, 2 * f)),
                            jnp.zeros((b, 3, f)), jnp.zeros((b, 3, 2))))
     gen = mods.gen.init(keys[-2], jnp.zeros((b, 2 * f)), jnp.zeros((b, 2)),
-                        jnp.zeros((b, cfg.model.noise_dim)), jnp.zeros((b, 2)))
+                        jnp.zeros((b, cfg.model.noise_dim)))
     disc = mods.disc.init(keys[-1], jnp.zeros((b, t + tp, 2)))
     return {"ae": tuple(ae), "addr": tuple(addr), "gen": gen, "disc": disc}
 
@@ -116,7 +113,7 @@ def prepare_banks(params: dict, banks: tuple, cfg: Config) -> tuple[ReadyBank, .
     mods = modules(cfg)
     return tuple(ReadyBank(memory.unit(b.keys),
                            a.apply(p, b.keys, b.values, method=Addresser.memory_side),
-                           b.values, b.valid, b.dests)
+                           b.values, b.valid)
                  for a, p, b in zip(mods.addr, params["addr"], banks))
 
 
@@ -157,11 +154,6 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
         n = intent.num_kept(ic.num_retrieved[r], ic)         # A6: the top n of the top L
         s_top, j = jax.lax.top_k(s, ic.num_retrieved[r])                          # [B, L]
         s_top, idx = s_top[:, :n], jnp.take_along_axis(cand, j[:, :n], 1)         # [B, n]
-        m = intent.num_decoded(ic.num_retrieved[r], ic)
-        if m < n:                        # decode the m that cover the kept items best
-            sel = cover_rows(s_top * ic.omega[r] / ic.temperature, bank.dests[idx], m,
-                             ic.use_inclination)
-            s_top, idx = (jnp.take_along_axis(x, sel, 1) for x in (s_top, idx))  # [B, m]
         past = scale_inputs(inputs, net.window).past
         dest = net.apply(params["ae"][r], q, bank.values, idx, past,
                          method=IntentionNet.decode_dest)                       # eq. 11
@@ -172,28 +164,14 @@ def coarse_intentions(params: dict, banks: tuple, inputs: Inputs, cfg: Config):
     return tuple(coarse), tuple(scores), feats
 
 
-def cover_rows(logits: jax.Array, points: jax.Array, m: int, weighted: bool = True) -> jax.Array:
-    """The m items whose points best cover the others, chosen before decoding: greedy weighted
-    k-median (`selection.greedy_cover`) over the items' stored destinations, each item weighted
-    by softmax(logits) over the finite ones (uniformly without `weighted`, the uniform
-    inclination's ablation). logits [B, n] (-inf = missing), points [B, n, 2], m static ->
-    [B, m] int32 indices into n, in the order chosen."""
-    ok = jnp.isfinite(logits)
-    w = masked_softmax(jnp.where(ok, logits, 0.0), ok) if weighted else ok / jnp.sum(ok, -1, keepdims=True)
-    return jax.vmap(lambda y, ww, v: greedy_cover(y, ww, y, v, m))(points.astype(w.dtype), w, ok)
-
-
 def generate(params: dict, f_past: jax.Array, intentions: jax.Array, key: jax.Array,
-             cfg: Config, past: jax.Array | None = None) -> jax.Array:
+             cfg: Config) -> jax.Array:
     """Complete K intentions into trajectories (eq. 22-24): f_past [B, 2F], intentions
-    [B, K, 2] -> [B, K, T_pred, 2] in the normalised frame (last point = intention). past
-    [B, T_obs, 2] (normalised): the observed steps, whose last velocity the "kinematic"
-    generator path reads (`ModelConfig.generator_path`)."""
+    [B, K, 2] -> [B, K, T_pred, 2] in the normalised frame (last point = intention)."""
     b, k = intentions.shape[:2]
     z = jax.random.normal(key, (b, k, cfg.model.noise_dim))
     fp = jnp.broadcast_to(f_past[:, None], (b, k, f_past.shape[-1]))
-    v = None if past is None else last_velocity(past)[:, None]
-    return modules(cfg).gen.apply(params["gen"], fp, intentions, z, v)
+    return modules(cfg).gen.apply(params["gen"], fp, intentions, z)
 
 
 def last_velocity(past: jax.Array) -> jax.Array:
@@ -217,7 +195,7 @@ def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Confi
     coarse, scores, feats = coarse_intentions(params, banks, inputs, cfg)
     k_int, k_gen = jax.random.split(key)
     ints, probs = intent.predict_intentions(coarse, scores, k_int, chain_config(cfg), k)
-    traj = generate(params, feats[0], ints, k_gen, cfg, inputs.past)
+    traj = generate(params, feats[0], ints, k_gen, cfg)
     w = cfg.model.kinematic_weight
     if w:   # ModelConfig.kinematic_weight
         traj = (1 - w) * traj + w * kinematic_path(inputs.past, ints, cfg.data.t_pred)
@@ -249,5 +227,5 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
-           "prepare_banks", "address", "cover_rows", "coarse_intentions", "chain_config",
+           "prepare_banks", "address", "coarse_intentions", "chain_config",
            "generate", "last_velocity", "kinematic_path", "predict", "candidates", "intention_points", "discriminate", "cosine"]

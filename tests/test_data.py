@@ -75,34 +75,6 @@ def test_apolloscape_types(data_root):
         f"apolloscape/prediction_train/result_9061_{k}_frame.txt" for k in (1, 7, 8)]
 
 
-def test_apolloscape_time_block_validation(data_root):
-    """`data.apolloscape_val="time_blocks"`: validation comes from every file of 9048-9061 and
-    training from the same files; in each file every validation window starts after every
-    training window ends (no window spans the cut) and the validation frames are the last
-    max(12, round(0.15 n)) of its n; the test split is the recording split's."""
-    cfg = dataclasses.replace(APOLLO, apolloscape_val="time_blocks")
-    tr, va = (load_split("apolloscape", s, data_root, cfg) for s in ("train", "val"))
-    t_win = cfg.t_obs + cfg.t_pred
-    recs = lambda s: {n.split("_")[1] for n in s.scene_names}
-    assert recs(tr) == {str(r) for r in range(9048, 9062)}
-    assert len(recs(va)) == 14
-    old_train = load_split("apolloscape", "train", data_root, APOLLO)
-    assert len(va) > 0 and len(old_train) > len(tr) * 0.8
-    for name in va.scene_names:
-        a = tr.start_frame[tr.scene == tr.scene_names.index(name)]
-        b = va.start_frame[va.scene == va.scene_names.index(name)]
-        if not (len(a) and len(b)):
-            continue
-        assert a.max() + t_win - 1 < b.min(), name
-        frames = np.loadtxt(f"{data_root}/apolloscape/prediction_train/{name}.txt", usecols=0)
-        n = int(frames.max() - frames.min()) + 1
-        assert b.min() >= frames.max() - max(t_win, round(0.15 * n)) + 1, name
-    test_a, test_b = (load_split("apolloscape", "test", data_root, c) for c in (APOLLO, cfg))
-    np.testing.assert_array_equal(test_a.fut, test_b.fut)
-    with pytest.raises(ValueError, match="apolloscape_val"):
-        load_split("apolloscape", "val", data_root, dataclasses.replace(APOLLO, apolloscape_val="x"))
-
-
 def test_real_neighbours_nearest_first(eth_test):
     s = eth_test
     assert s.nbr.shape == (len(s), CFG.max_neighbors, CFG.t_obs, 2)

@@ -8,8 +8,7 @@ import pytest
 
 from helpers import random_batch, tiny_config
 from dpiu_jax import config as config_lib
-from dpiu_jax import intent, memory, model
-from dpiu_jax.transforms import normalize
+from dpiu_jax import memory, model
 from dpiu_jax.data import DATASETS, iterate_batches, load_split
 
 
@@ -87,37 +86,6 @@ def test_kinematic_path_by_hand_and_against_a_solved_quadratic():
             coef = np.linalg.solve([[1.0, 0.0], [12.0, 144.0]], np.stack([v[b], ints[b, k]]))
             t = np.arange(1, 13)[:, None]
             np.testing.assert_allclose(got[b, k], t * coef[0] + t ** 2 * coef[1], rtol=1e-5, atol=1e-5)
-
-
-def test_kinematic_generator_path_adds_the_same_offsets_to_the_kinematic_path():
-    """`model.generator_path="kinematic"`: with the same parameters, the generator's trajectory
-    minus the straight-path generator's is the constant-acceleration path minus the straight
-    line (solved in numpy as above), and the last point is the intention; `model.predict`
-    moves no intention or probability."""
-    from dpiu_jax.nn import Generator
-    rng = np.random.default_rng(7)
-    f, y, z = (jnp.asarray(rng.normal(size=s), jnp.float32) for s in ((3, 4, 10), (3, 4, 2), (3, 4, 5)))
-    v = jnp.asarray(rng.normal(size=(3, 1, 2)), jnp.float32)
-    straight, kin = Generator(12, 10, 5), Generator(12, 10, 5, path="kinematic")
-    p = straight.init(jax.random.key(0), f, y, z)
-    a, b = np.asarray(straight.apply(p, f, y, z)), np.asarray(kin.apply(p, f, y, z, v))
-    t = np.arange(1, 13)[:, None]
-    vv, yy = np.broadcast_to(np.asarray(v), (3, 4, 2)), np.asarray(y)
-    c2 = (yy - 12 * vv) / 144.0                     # x(t) = v t + c2 t^2 with x(12) = y
-    want = vv[..., None, :] * t + c2[..., None, :] * t ** 2 - (t / 12) * yy[..., None, :]
-    np.testing.assert_allclose(b - a, want, rtol=1e-4, atol=1e-4)
-    np.testing.assert_array_equal(b[..., -1, :], yy)
-    with pytest.raises(ValueError, match="velocity"):
-        kin.apply(p, f, y, z)
-    base = config_lib.replace(tiny_config(), **{"model.generator_path": "kinematic"})
-    params = model.init_params(jax.random.key(0), base)
-    banks = _random_banks(base, jax.random.key(1))
-    batch = random_batch(np.random.default_rng(0), n=base.data.max_neighbors)
-    one = model.predict(params, banks, batch, jax.random.key(5), base, 3)
-    two = model.predict(params, banks, batch, jax.random.key(5),
-                        config_lib.replace(base, **{"model.generator_path": "straight"}), 3)
-    np.testing.assert_array_equal(one.intentions, two.intentions)
-    assert not np.allclose(one.traj, two.traj)
 
 
 def test_kinematic_weight_mixes_the_generator_with_the_world_kinematic_path():
@@ -225,56 +193,3 @@ def test_overrides_parse_literals_and_refuse_typos():
         config_lib.replace(cfg, **config_lib.parse_overrides(["train.sed=3"]))
     with pytest.raises(ValueError, match="use_prior holds bool"):     # a typo is not a string
         config_lib.replace(cfg, **config_lib.parse_overrides(["intent.use_prior=Flase"]))
-
-
-def test_cover_rows_is_the_greedy_k_median_of_the_weighted_items():
-    """`model.cover_rows`: per row, the NumPy greedy weighted k-median over the items' points
-    with softmax weights of the finite logits; a missing item is never chosen while enough
-    others remain; uniform weights without `weighted`."""
-    rng = np.random.default_rng(11)
-    logits = rng.normal(size=(3, 9)).astype(np.float32)
-    logits[1, [2, 6]] = -np.inf
-    pts = rng.normal(size=(3, 9, 2)).astype(np.float32) * 3
-    for weighted in (True, False):
-        got = np.asarray(model.cover_rows(jnp.asarray(logits), jnp.asarray(pts), 4, weighted))
-        for b in range(3):
-            ok = np.isfinite(logits[b])
-            w = np.where(ok, np.exp(np.where(ok, logits[b], 0.0) - logits[b][ok].max()), 0.0)
-            w = w / w.sum() if weighted else ok / ok.sum()
-            d = np.linalg.norm(pts[b][:, None].astype(np.float64) - pts[b][None], axis=-1)
-            want = [int(np.argmin(np.where(ok, d @ w, np.inf)))]
-            cur = d[want[0]]
-            for _ in range(3):
-                gain = np.maximum(cur[None] - d, 0) @ w
-                gain[~ok] = -1
-                gain[want] = -1
-                want.append(int(np.argmax(gain)))
-                cur = np.minimum(cur, d[want[-1]])
-            np.testing.assert_array_equal(got[b], want)
-            assert ok[got[b]].all()
-
-
-def test_decode_frac_decodes_a_covering_subset_of_the_kept_items():
-    """`intent.decode_frac`: each scale decodes floor(decode_frac L^r) of the items A6 keeps,
-    the coarse intentions and scores of the chosen ones, unchanged (decoded one by one); 0
-    decodes them all."""
-    base = tiny_config()
-    params = model.init_params(jax.random.key(0), base)
-    banks = _random_banks(base, jax.random.key(1))
-    b = random_batch(np.random.default_rng(2), n=base.data.max_neighbors)
-    inputs, _ = normalize(b, base.data)
-    full_c, full_s, _ = model.coarse_intentions(params, banks, inputs, base)
-    cfg = config_lib.replace(base, **{"intent.decode_frac": 0.25})
-    sub_c, sub_s, _ = model.coarse_intentions(params, banks, inputs, cfg)
-    for r, L in enumerate(base.intent.num_retrieved):
-        m = intent.num_decoded(L, cfg.intent)
-        assert m == max(1, int(0.25 * L)) < intent.num_kept(L, base.intent)
-        assert sub_c[r].shape[1] == m and sub_s[r].shape[1] == m
-        for row in range(b.obs.shape[0]):
-            full = {float(v): i for i, v in enumerate(np.asarray(full_s[r][row]))}
-            for j, v in enumerate(np.asarray(sub_s[r][row])):
-                i = full[float(v)]                     # a kept item, with its own score
-                np.testing.assert_allclose(sub_c[r][row, j], full_c[r][row, i], rtol=1e-4, atol=1e-4)
-    same = config_lib.replace(base, **{"intent.decode_frac": 0.0})
-    for x, y in zip(model.coarse_intentions(params, banks, inputs, same)[1], full_s):
-        np.testing.assert_array_equal(x, y)

@@ -69,7 +69,7 @@ class Addresser(nn.Module):
             self.log_scale = self.param("log_scale", nn.initializers.zeros_init(), ())
         if self.kind == "attention":
             if not self.attention_hidden:
-                raise ValueError("model.attention_hidden must name at least one layer")
+                raise ValueError("Addresser.attention_hidden must name at least one layer")
             self.attention_w = MLP(2 * self.dim + self.value_dim, tuple(self.attention_hidden), 1)
             self.attention_gate = self.param("attention_gate", nn.initializers.zeros_init(), ())
         if self.candidate_hidden:

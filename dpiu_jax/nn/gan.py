@@ -17,20 +17,14 @@ def kinematic_base(velocity: jax.Array, intention: jax.Array, t_pred: int) -> ja
     return v * t + (intention[..., None, :] - v * t_pred) * (t / t_pred) ** 2
 
 
-PATHS = ("straight", "kinematic")
-
 
 class Generator(nn.Module):
     """f_traj = [f_past^full; F_d(y)] (eq. 22); h_0 = tanh(Dense([f_traj; z])); the GRU receives
     f_traj at every step (eq. 23, `gru_constant_input`); F_Gtraj maps each state to a 2-D offset
-    (eq. 24) around a base path to the intention: the straight line ("straight"), or the
-    constant-acceleration path from the last observed velocity (`kinematic_base`,
-    "kinematic"), so the network learns only the residual around the physics it is handed. The
-    last point IS the intention.
+    (eq. 24) around the straight line to the intention. The last point IS the intention.
 
     Args:
-      f_past: [..., past_dim]; intention: [..., 2]; z: [..., noise_dim]; velocity: the last
-        observed step [..., 2] (read by "kinematic" only).
+      f_past: [..., past_dim]; intention: [..., 2]; z: [..., noise_dim].
     Returns:
       [..., T_pred, 2] trajectory relative to the last observed point.
     """
@@ -39,7 +33,6 @@ class Generator(nn.Module):
     noise_dim: int
     hidden: int = 64
     dest_embed: int = 16
-    path: str = "straight"
 
     def setup(self):
         c = self.past_dim + self.dest_embed
@@ -48,9 +41,7 @@ class Generator(nn.Module):
         self.gru = GRU(c, self.hidden, name="GRUCell_0")
         self.out = Linear(self.hidden, 2)
 
-    def __call__(self, f_past, intention, z, velocity=None):
-        if self.path not in PATHS:
-            raise ValueError(f"model.generator_path must be one of {PATHS}, not {self.path!r}")
+    def __call__(self, f_past, intention, z):
         lead = f_past.shape[:-1]
         f_traj = jnp.concatenate([f_past, self.dest_encoder(intention)], -1)
         f_traj = f_traj.reshape((-1, f_traj.shape[-1]))
@@ -59,14 +50,8 @@ class Generator(nn.Module):
         states = gru_constant_input(self.gru.weights(), f_traj, h0, self.t_pred - 1)  # [M, T-1, H]
         offsets = self.out(states)
         y = intention.reshape((-1, 2))
-        if self.path == "kinematic":
-            if velocity is None:
-                raise ValueError("the kinematic generator path needs the last observed velocity")
-            v = jnp.broadcast_to(velocity, intention.shape).reshape((-1, 2))
-            traj = kinematic_base(v, y, self.t_pred)[:, :-1] + offsets
-        else:
-            frac = jnp.arange(1, self.t_pred, dtype=y.dtype) / self.t_pred
-            traj = frac[None, :, None] * y[:, None] + offsets
+        frac = jnp.arange(1, self.t_pred, dtype=y.dtype) / self.t_pred
+        traj = frac[None, :, None] * y[:, None] + offsets
         traj = jnp.concatenate([traj, y[:, None]], 1)
         return traj.reshape(lead + (self.t_pred, 2))
 

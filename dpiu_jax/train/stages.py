@@ -346,10 +346,8 @@ def gan_step(g_state, d_state, ae_params, batch: Batch, key, frozen: Frozen | No
     goal, z = _goal_and_noise(fut, k_noise, k_z, cfg)
     mods = model.modules(cfg)
 
-    v = model.last_velocity(inputs.past)
-
     def fake(gp):
-        return mods.gen.apply(gp, f_past, goal, z, v)                       # [B, T, 2]
+        return mods.gen.apply(gp, f_past, goal, z)                          # [B, T, 2]
 
     # The generator runs forward once: its output serves the discriminator update and, with
     # the saved vjp, the generator's own gradient (the same values as a second forward).
@@ -410,8 +408,7 @@ def joint_loss(g_params, disc_params, banks, bank_groups, inputs: Inputs, fut, m
         data = _chain_data(ae, banks, bank_groups, inputs, feats, groups, cfg)
         l_chain, _ = chain_loss(g_params["addr"], banks, data, fut[:, -1], mask, key, cfg,
                                 joint_chain_weights(cfg))
-    y = model.modules(cfg).gen.apply(g_params["gen"], feats[0], goal, z,
-                                     model.last_velocity(inputs.past))
+    y = model.modules(cfg).gen.apply(g_params["gen"], feats[0], goal, z)
     l_gen, _ = g_loss(y, disc_params, inputs.past, fut, mask, cfg)
     total = w_ae * l_ae + w_chain * l_chain + w_gen * l_gen
     return total, (y, {"ae_loss": l_ae, "chain_loss": l_chain, "gen_loss": l_gen})
