@@ -18,7 +18,6 @@ from dpiu_jax.memory import ReadyBank
 from dpiu_jax.batch import Batch, Prediction
 from dpiu_jax.config import Config, IntentConfig
 from dpiu_jax.nn import Addresser, Discriminator, Generator, IntentionNet, cosine
-from dpiu_jax.nn.gan import kinematic_base
 from dpiu_jax.transforms import Inputs, normalize, to_world
 
 
@@ -174,18 +173,14 @@ def generate(params: dict, f_past: jax.Array, intentions: jax.Array, key: jax.Ar
     return modules(cfg).gen.apply(params["gen"], fp, intentions, z)
 
 
-def last_velocity(past: jax.Array) -> jax.Array:
-    """The last observed step: past [B, T_obs, 2] -> [B, 2]."""
-    return past[:, -1] - past[:, -2]
-
-
 def kinematic_path(past: jax.Array, intentions: jax.Array, t_pred: int) -> jax.Array:
     """The constant-acceleration path that leaves the last observed point with the velocity
     of the last observed step v and reaches each intention y at the last step:
-    x(t) = v t + (y - v T) (t / T)^2, t = 1..T (`nn.gan.kinematic_base`). past [B, T_obs, 2]
-    (relative to the last observed point), intentions [B, K, 2] -> [B, K, T_pred, 2], the
-    same frame."""
-    return kinematic_base(last_velocity(past)[:, None], intentions, t_pred)
+    x(t) = v t + (y - v T) (t / T)^2, t = 1..T. past [B, T_obs, 2] (relative to the last
+    observed point), intentions [B, K, 2] -> [B, K, T_pred, 2], the same frame."""
+    v = (past[:, -1] - past[:, -2])[:, None, None]                       # [B, 1, 1, 2]
+    t = jnp.arange(1, t_pred + 1, dtype=past.dtype)[:, None]              # [T, 1]
+    return v * t + (intentions[:, :, None] - v * t_pred) * (t / t_pred) ** 2
 
 
 def predict(params: dict, banks: tuple, batch: Batch, key: jax.Array, cfg: Config,
@@ -228,4 +223,4 @@ def discriminate(params: dict, past: jax.Array, fut: jax.Array, cfg: Config) -> 
 
 __all__ = ["Modules", "ReadyBank", "Prediction", "modules", "init_params", "empty_banks", "encode",
            "prepare_banks", "address", "coarse_intentions", "chain_config",
-           "generate", "last_velocity", "kinematic_path", "predict", "candidates", "intention_points", "discriminate", "cosine"]
+           "generate", "kinematic_path", "predict", "candidates", "intention_points", "discriminate", "cosine"]

@@ -8,16 +8,6 @@ import jax.numpy as jnp
 from dpiu_jax.nn.layers import GRU, MLP, Linear, gru_constant_input, gru_scan, mlp
 
 
-def kinematic_base(velocity: jax.Array, intention: jax.Array, t_pred: int) -> jax.Array:
-    """The constant-acceleration path that leaves the last observed point (the origin) with
-    velocity v and reaches the intention y at the last step: x(t) = v t + (y - v T) (t / T)^2,
-    t = 1..T. velocity, intention [..., 2] (broadcast) -> [..., T, 2]."""
-    v = velocity[..., None, :]
-    t = jnp.arange(1, t_pred + 1, dtype=intention.dtype)[:, None]          # [T, 1]
-    return v * t + (intention[..., None, :] - v * t_pred) * (t / t_pred) ** 2
-
-
-
 class Generator(nn.Module):
     """f_traj = [f_past^full; F_d(y)] (eq. 22); h_0 = tanh(Dense([f_traj; z])); the GRU receives
     f_traj at every step (eq. 23, `gru_constant_input`); F_Gtraj maps each state to a 2-D offset
